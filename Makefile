@@ -1,0 +1,65 @@
+# dacsac: one command to set up and train, one to test.
+#   make train   set up (first time only), then train DAC-SAC over the ROS 2 nodes
+#   make test    set up (first time only), then lint and run every test
+# `make setup` is idempotent: it only redoes a step whose inputs changed.
+
+SHELL := /bin/bash
+PYTHON ?= python3.11
+VENV := .venv
+PY := $(VENV)/bin/python
+DEPS_STAMP := $(VENV)/.dacsac-deps
+BUILD_STAMP := ros_ws/install/.dacsac-build
+PKGS := uav_sim dacsac_policy dacsac_trainer
+# Every ROS process started from here keeps DDS discovery on this host (see docs/scale-out.md).
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+WITH_ENV := source ./env.sh &&
+
+WS_INPUTS := $(wildcard ros_ws/src/*/package.xml ros_ws/src/*/setup.py ros_ws/src/*/setup.cfg \
+	ros_ws/src/*/CMakeLists.txt ros_ws/src/*/msg/*.msg ros_ws/src/*/srv/*.srv \
+	ros_ws/src/*/launch/*.py ros_ws/src/*/config/*.yaml)
+
+.PHONY: setup train test lint bench eval clean distclean constraints
+
+setup: $(BUILD_STAMP)
+	@echo "setup: ready (source env.sh to use the workspace in your shell)"
+
+$(DEPS_STAMP): requirements/base.txt requirements/ros-build.txt requirements/constraints.txt
+	@command -v $(PYTHON) >/dev/null || { echo "setup: $(PYTHON) not found; install Python 3.11" >&2; exit 1; }
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -r requirements/base.txt -r requirements/ros-build.txt -c requirements/constraints.txt
+	$(PY) scripts/fix_ros_cmake_paths.py $(VENV)
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation $(foreach p,$(PKGS),-e ros_ws/src/$(p))
+	touch $@
+
+$(BUILD_STAMP): $(DEPS_STAMP) $(WS_INPUTS)
+	$(WITH_ENV) cd ros_ws && colcon build --symlink-install --event-handlers console_cohesion- status-
+	touch $@
+
+train: setup
+	$(WITH_ENV) dacsac ros-train --config ros_ws/src/dacsac_trainer/config/make_train.yaml $(TRAIN_ARGS)
+
+eval: setup
+	$(WITH_ENV) dacsac eval --checkpoint $${CHECKPOINT:-runs/make-train/checkpoint.pt} --suite paper $(EVAL_ARGS)
+
+bench: setup
+	$(WITH_ENV) dacsac bench sim --json runs/bench/sim.json
+	$(WITH_ENV) dacsac bench learner --json runs/bench/learner.json
+	$(WITH_ENV) dacsac bench ros --json runs/bench/ros.json
+
+lint: setup
+	$(VENV)/bin/ruff check .
+
+test: lint
+	$(WITH_ENV) python -m pytest $(PYTEST_ARGS)
+
+constraints:
+	(echo "# Exact versions of every dependency, from 'pip freeze' of a working .venv (Python 3.11, CPU)."; \
+	 echo "# Regenerate with: make constraints"; \
+	 $(PY) -m pip freeze --exclude-editable | sed 's/^torch==\(.*\)+cpu$$/torch==\1/') > requirements/constraints.txt
+
+clean:
+	rm -rf ros_ws/build ros_ws/install ros_ws/log
+
+distclean: clean
+	rm -rf $(VENV)

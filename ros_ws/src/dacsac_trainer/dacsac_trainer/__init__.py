@@ -1,0 +1,1 @@
+"""dacsac_trainer package."""

@@ -1,0 +1,60 @@
+"""The ``dacsac`` command: one argparse front end over the project's subcommands.
+
+Each subcommand lives in its own module exposing ``add_arguments(parser)`` and
+``main(args) -> int``. Modules are imported when the parser is built so that every
+subcommand has a real ``--help``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+# (name, module, one-line help). ``bench`` groups its own sub-subcommands below.
+COMMANDS: list[tuple[str, str, str]] = [
+    ("info", "dacsac_trainer.info", "show versions, paths and the ROS discovery setting"),
+]
+
+BENCH_COMMANDS: list[tuple[str, str, str]] = []
+
+
+def _add_module_command(
+    subparsers: argparse._SubParsersAction, name: str, module: str, help_text: str
+) -> None:
+    mod = importlib.import_module(module)
+    parser = subparsers.add_parser(name, help=help_text, description=(mod.__doc__ or help_text).strip())
+    mod.add_arguments(parser)
+    parser.set_defaults(_entry=mod.main)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the full ``dacsac`` parser with every subcommand registered."""
+    parser = argparse.ArgumentParser(
+        prog="dacsac",
+        description="DAC-SAC depth-image obstacle avoidance for multirotor UAVs: train, evaluate, benchmark.",
+    )
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, module, help_text in COMMANDS:
+        _add_module_command(subparsers, name, module, help_text)
+    if BENCH_COMMANDS:
+        bench = subparsers.add_parser("bench", help="speed benchmarks, printed and written as JSON")
+        bench_sub = bench.add_subparsers(dest="bench_command", metavar="WHAT", required=True)
+        for name, module, help_text in BENCH_COMMANDS:
+            _add_module_command(bench_sub, name, module, help_text)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    entry = getattr(args, "_entry", None)
+    if entry is None:
+        parser.print_help()
+        return 2
+    return int(entry(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

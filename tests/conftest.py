@@ -1,0 +1,31 @@
+"""Shared fixtures for the repository-level tests (workspace, interfaces, ROS integration).
+
+Every ROS process a test starts gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a
+ROS_DOMAIN_ID of its own, so tests never talk to another host or to each other.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+_domain_ids = itertools.count(int(os.environ.get("DACSAC_TEST_DOMAIN_BASE", "40")))
+
+
+@pytest.fixture
+def repo_root() -> Path:
+    return REPO_ROOT
+
+
+@pytest.fixture
+def ros_env() -> dict[str, str]:
+    """Environment for child ROS processes: localhost discovery, a fresh domain id, unbuffered output."""
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = str(next(_domain_ids) % 101)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env

@@ -1,0 +1,137 @@
+"""The workspace itself: packages, imports with and without rclpy, colcon build from clean."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+PYTHON_PACKAGES = ("uav_sim", "dacsac_policy", "dacsac_trainer")
+ALL_PACKAGES = ("dacsac_interfaces", *PYTHON_PACKAGES)
+# Modules that adapt the core to ROS 2 and may import rclpy; everything else must not.
+ROS_MODULE_SUFFIXES = ("_node", ".stack", ".bench_ros", ".ros_io", ".cli")
+
+
+def _modules(package: str) -> list[str]:
+    root = REPO_ROOT / "ros_ws" / "src" / package / package
+    names = []
+    for path in sorted(root.rglob("*.py")):
+        rel = path.relative_to(root.parent).with_suffix("")
+        parts = list(rel.parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        names.append(".".join(parts))
+    return names
+
+
+def _is_ros_module(name: str) -> bool:
+    return name.endswith(ROS_MODULE_SUFFIXES)
+
+
+BLOCK_ROS = """
+import importlib, importlib.abc, json, sys
+class _NoRos(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path, target=None):
+        if name.split('.')[0] in ('rclpy', 'dacsac_interfaces', 'sensor_msgs', 'nav_msgs', 'geometry_msgs'):
+            raise ImportError('ROS-free module imported ' + name)
+        return None
+sys.meta_path.insert(0, _NoRos())
+failed = {}
+for name in json.loads(sys.argv[1]):
+    try:
+        importlib.import_module(name)
+    except Exception as exc:
+        failed[name] = repr(exc)
+print(json.dumps(failed))
+"""
+
+
+@pytest.mark.parametrize("package", PYTHON_PACKAGES)
+def test_core_modules_import_without_rclpy(package: str) -> None:
+    core = [m for m in _modules(package) if not _is_ros_module(m)]
+    assert core, f"{package} has no core modules"
+    out = subprocess.run(
+        [sys.executable, "-c", BLOCK_ROS, json.dumps(core)], capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    failed = json.loads(out.stdout.strip().splitlines()[-1])
+    assert failed == {}, f"core modules need ROS or fail to import: {failed}"
+
+
+@pytest.mark.parametrize("package", PYTHON_PACKAGES)
+def test_node_modules_import_with_rclpy(package: str) -> None:
+    import importlib
+
+    import rclpy  # noqa: F401  (the node modules' dependency must be present)
+
+    for name in (m for m in _modules(package) if _is_ros_module(m)):
+        module = importlib.import_module(name)
+        if name.endswith("_node"):
+            assert callable(getattr(module, "main", None)), f"{name} has no main()"
+
+
+def test_interface_types_import() -> None:
+    from dacsac_interfaces.msg import PolicyWeights, StepInfo
+    from dacsac_interfaces.srv import Reset
+
+    info = StepInfo(outcome=StepInfo.OUTCOME_ARRIVED, distance_to_goal=1.5)
+    assert info.outcome == 2
+    assert PolicyWeights().format == ""
+    assert Reset.Response().accepted is False
+
+
+def test_colcon_list_shows_every_package() -> None:
+    out = subprocess.run(
+        ["colcon", "list", "--names-only"],
+        cwd=REPO_ROOT / "ros_ws", capture_output=True, text=True, timeout=60, check=True,
+    )
+    assert set(out.stdout.split()) >= set(ALL_PACKAGES), out.stdout
+
+
+@pytest.mark.slow
+def test_colcon_build_from_clean(tmp_path: Path) -> None:
+    """A build into empty build/ and install/ folders succeeds and installs the executables."""
+    build, install = tmp_path / "build", tmp_path / "install"
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    result = subprocess.run(
+        ["colcon", "--log-base", str(tmp_path / "log"), "build", "--build-base", str(build),
+         "--install-base", str(install), "--event-handlers", "console_cohesion-", "status-"],
+        cwd=REPO_ROOT / "ros_ws", capture_output=True, text=True, timeout=300, env=env,
+    )
+    assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-4000:]
+    for package, exe in (("uav_sim", "sim_node"), ("dacsac_policy", "policy_node"),
+                         ("dacsac_trainer", "trainer_node"), ("dacsac_trainer", "dacsac")):
+        assert (install / package / "lib" / package / exe).is_file(), f"{package}/{exe} not installed"
+    generated = list((install / "dacsac_interfaces").rglob("_step_info.py"))
+    assert generated, "StepInfo Python bindings were not generated"
+    shutil.rmtree(tmp_path, ignore_errors=True)
+
+
+def test_dacsac_command_and_subcommand_help() -> None:
+    exe = shutil.which("dacsac")
+    assert exe, "the dacsac command is not on PATH (make setup installs it into .venv/bin)"
+    top = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=60)
+    assert top.returncode == 0, top.stderr
+    from dacsac_trainer.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    for name in sub.choices:
+        result = subprocess.run([exe, name, "--help"], capture_output=True, text=True, timeout=60)
+        assert result.returncode == 0, f"dacsac {name} --help failed: {result.stderr}"
+        assert "usage:" in result.stdout
+
+
+def test_env_sh_keeps_discovery_on_localhost() -> None:
+    script = (
+        f"unset ROS_AUTOMATIC_DISCOVERY_RANGE; source {REPO_ROOT}/env.sh"
+        " && echo $ROS_AUTOMATIC_DISCOVERY_RANGE"
+    )
+    out = subprocess.run(["bash", "-c", script], capture_output=True, text=True, timeout=60)
+    assert out.stdout.strip().splitlines()[-1] == "LOCALHOST", out.stderr
