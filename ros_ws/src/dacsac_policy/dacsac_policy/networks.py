@@ -1,0 +1,301 @@
+"""DAC-SAC networks: convolutional self-attention, depth encoder, actors and twin critics.
+
+Layout (paper Sec. III.C/D, Fig. 3; placement chosen for a 2-core CPU, see docs/learner.md):
+
+    depth (1, S, S) in [0, 1]  (S = input_size, default 32)
+      conv1 3x3 stride 2  -> c1 x S/2 x S/2    (16x16 at S = 32)
+      conv2 3x3 stride 2  -> c2 x S/4          (8x8)
+      attn1               (S/4)^2 positions    (64)
+      conv3 3x3 stride 1  -> c3 x S/4
+      pool1 max 2         -> c3 x S/8          (4x4)
+      attn2               (S/8)^2 positions    (16)
+      conv4 3x3 stride 1  -> c4 x S/8
+      pool2 max 2         -> c4 x S/16         (2x2)
+      flatten, FC -> feature_dim, LayerNorm, tanh
+      concat heading state (cos, sin) -> feature_dim + 2
+
+Every module here works on tensors only; nothing depends on the simulator or the trainer.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+LOG_STD_MIN = -5.0
+LOG_STD_MAX = 2.0
+
+
+@dataclass
+class EncoderConfig:
+    """Shape of the depth encoder.
+
+    input_size: network input side in pixels (square); the depth image is area-downsampled to it.
+    channels: output channels of conv1..conv4.
+    attention: False removes both self-attention layers (the "SAC without attention" baseline).
+    feature_dim: width of the fully connected layer after the conv trunk.
+    state_dim: length of the heading state appended after the FC layer (0 for depth only).
+    """
+
+    input_size: int = 32
+    channels: tuple[int, int, int, int] = (16, 32, 32, 32)
+    attention: bool = True
+    attention_reduction: int = 8
+    feature_dim: int = 64
+    state_dim: int = 2
+
+    def __post_init__(self) -> None:
+        self.channels = tuple(int(c) for c in self.channels)  # YAML gives lists
+        if len(self.channels) != 4:
+            raise ValueError(f"EncoderConfig.channels needs 4 entries, got {self.channels}")
+        if self.input_size % 16 != 0 or self.input_size < 16:
+            raise ValueError(f"EncoderConfig.input_size must be a multiple of 16, got {self.input_size}")
+
+
+@dataclass
+class ActorConfig:
+    """Actor (policy) network and its action space.
+
+    kind: "gaussian" (SAC, tanh-squashed), "deterministic" (TD3) or "categorical" (SAC-Discrete).
+    action_low / action_high: physical bounds (m/s, rad/s) for continuous kinds.
+    n_actions: number of discrete actions for "categorical" (forward, left, right).
+    """
+
+    encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    kind: str = "gaussian"
+    hidden_dim: int = 128
+    action_low: tuple[float, ...] = (0.5, -1.0471975511965976)
+    action_high: tuple[float, ...] = (2.0, 1.0471975511965976)
+    n_actions: int = 3
+
+    def __post_init__(self) -> None:
+        if isinstance(self.encoder, dict):
+            self.encoder = EncoderConfig(**self.encoder)
+        self.action_low = tuple(float(v) for v in self.action_low)
+        self.action_high = tuple(float(v) for v in self.action_high)
+        if self.kind not in ("gaussian", "deterministic", "categorical"):
+            raise ValueError(
+                f"ActorConfig.kind must be gaussian, deterministic or categorical, got {self.kind!r}"
+            )
+        if len(self.action_low) != len(self.action_high):
+            raise ValueError("ActorConfig.action_low and action_high differ in length")
+        if any(hi <= lo for lo, hi in zip(self.action_low, self.action_high, strict=True)):
+            raise ValueError("ActorConfig.action_high must exceed action_low in every dimension")
+
+    @property
+    def action_dim(self) -> int:
+        """Length of the continuous action vector (1 index for categorical)."""
+        return self.n_actions if self.kind == "categorical" else len(self.action_low)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["encoder"]["channels"] = list(d["encoder"]["channels"])
+        d["action_low"] = list(d["action_low"])
+        d["action_high"] = list(d["action_high"])
+        return d
+
+    @staticmethod
+    def from_dict(d: dict[str, Any]) -> ActorConfig:
+        d = dict(d)
+        d["encoder"] = EncoderConfig(**d.get("encoder", {}))
+        return ActorConfig(**d)
+
+
+class ConvSelfAttention(nn.Module):
+    """Convolutional self-attention (paper Sec. III.D, eq. 5; SAGAN form).
+
+    Q, K, V come from 1x1 convolutions of X (B, C, H, W); A = softmax over positions of Q K^T
+    (B, N, N) with N = H W; O = V A^T reshaped to (B, C, H, W); Y = gamma * O + X with gamma a
+    learnable scalar initialised to 0, so a fresh layer is the identity.
+    """
+
+    def __init__(self, channels: int, reduction: int = 8) -> None:
+        super().__init__()
+        qk = max(1, channels // reduction)
+        self.query = nn.Conv2d(channels, qk, 1)
+        self.key = nn.Conv2d(channels, qk, 1)
+        self.value = nn.Conv2d(channels, channels, 1)
+        self.gamma = nn.Parameter(torch.zeros(1))
+
+    def attention_map(self, x: torch.Tensor) -> torch.Tensor:
+        """A: (B, N, N), row i = weights of every position j for output position i."""
+        q = self.query(x).flatten(2).transpose(1, 2)  # B, N, qk
+        k = self.key(x).flatten(2)  # B, qk, N
+        return torch.softmax(torch.bmm(q, k), dim=-1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        b, c, h, w = x.shape
+        a = self.attention_map(x)
+        v = self.value(x).flatten(2)  # B, C, N
+        o = torch.bmm(v, a.transpose(1, 2)).view(b, c, h, w)
+        return self.gamma * o + x
+
+
+class Encoder(nn.Module):
+    """Depth (B, 1, S, S) in [0, 1] plus heading state (B, state_dim) -> features (B, out_dim)."""
+
+    def __init__(self, cfg: EncoderConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        c1, c2, c3, c4 = cfg.channels
+        self.conv1 = nn.Conv2d(1, c1, 3, stride=2, padding=1)
+        self.conv2 = nn.Conv2d(c1, c2, 3, stride=2, padding=1)
+        self.attn1: nn.Module = (
+            ConvSelfAttention(c2, cfg.attention_reduction) if cfg.attention else nn.Identity()
+        )
+        self.conv3 = nn.Conv2d(c2, c3, 3, padding=1)
+        self.pool1 = nn.MaxPool2d(2)
+        self.attn2: nn.Module = (
+            ConvSelfAttention(c3, cfg.attention_reduction) if cfg.attention else nn.Identity()
+        )
+        self.conv4 = nn.Conv2d(c3, c4, 3, padding=1)
+        self.pool2 = nn.MaxPool2d(2)
+        side = cfg.input_size // 16
+        self.fc = nn.Linear(c4 * side * side, cfg.feature_dim)
+        self.norm = nn.LayerNorm(cfg.feature_dim)
+        self.out_dim = cfg.feature_dim + cfg.state_dim
+
+    def trunk(self, depth: torch.Tensor) -> torch.Tensor:
+        x = F.relu(self.conv1(depth))
+        x = self.attn1(F.relu(self.conv2(x)))
+        x = self.attn2(self.pool1(F.relu(self.conv3(x))))
+        x = self.pool2(F.relu(self.conv4(x)))
+        return torch.tanh(self.norm(self.fc(x.flatten(1))))
+
+    def forward(self, depth: torch.Tensor, state: torch.Tensor | None = None) -> torch.Tensor:
+        feat = self.trunk(depth)
+        if self.cfg.state_dim:
+            if state is None:
+                raise ValueError("Encoder was built with state_dim > 0 but no state was given")
+            feat = torch.cat([feat, state], dim=1)
+        return feat
+
+
+def _mlp(inp: int, hidden: int, out: int) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Linear(inp, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, out)
+    )
+
+
+class Actor(nn.Module):
+    """Encoder + FC + heads. Outputs normalized actions in [-1, 1] (continuous) or logits (categorical).
+
+    The encoder may be the critic's own module (shared); the learner then feeds ``head`` detached
+    features and only optimises the head, while the exported actor stays self-contained.
+    """
+
+    def __init__(self, cfg: ActorConfig, encoder: Encoder | None = None) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.encoder = encoder if encoder is not None else Encoder(cfg.encoder)
+        d = self.encoder.out_dim
+        self.fc = nn.Sequential(nn.Linear(d, cfg.hidden_dim), nn.ReLU())
+        if cfg.kind == "gaussian":
+            self.mean = nn.Linear(cfg.hidden_dim, cfg.action_dim)
+            self.log_std = nn.Linear(cfg.hidden_dim, cfg.action_dim)
+        else:
+            self.mean = nn.Linear(cfg.hidden_dim, cfg.action_dim)
+        low = torch.tensor(cfg.action_low, dtype=torch.float32)
+        high = torch.tensor(cfg.action_high, dtype=torch.float32)
+        self.register_buffer("action_center", (high + low) / 2, persistent=False)
+        self.register_buffer("action_scale", (high - low) / 2, persistent=False)
+
+    def head_params(self) -> list[nn.Parameter]:
+        """Parameters outside the encoder (what the actor optimiser trains when sharing)."""
+        enc = {id(p) for p in self.encoder.parameters()}
+        return [p for p in self.parameters() if id(p) not in enc]
+
+    def dist_params(self, feat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Gaussian: (mean, log_std) of the pre-tanh normal; others: (output, None)."""
+        h = self.fc(feat)
+        if self.cfg.kind == "gaussian":
+            log_std = torch.clamp(self.log_std(h), LOG_STD_MIN, LOG_STD_MAX)
+            return self.mean(h), log_std
+        return self.mean(h), None
+
+    def sample(
+        self, feat: torch.Tensor, generator: torch.Generator | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Gaussian only: reparameterised normalized action in (-1, 1) and its log-prob (B,)."""
+        mean, log_std = self.dist_params(feat)
+        assert log_std is not None
+        eps = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
+        return squashed_gaussian_sample(mean, log_std, eps)
+
+    def deterministic(self, feat: torch.Tensor) -> torch.Tensor:
+        """Normalized deterministic action (tanh of mean), or argmax index as float for categorical."""
+        out, _ = self.dist_params(feat)
+        if self.cfg.kind == "categorical":
+            return out.argmax(dim=1, keepdim=True).to(torch.float32)
+        return torch.tanh(out)
+
+    def to_physical(self, a_norm: torch.Tensor) -> torch.Tensor:
+        """[-1, 1] -> physical units (m/s, rad/s)."""
+        return a_norm * self.action_scale + self.action_center
+
+    def to_normalized(self, a_phys: torch.Tensor) -> torch.Tensor:
+        """Physical units -> [-1, 1], clamped."""
+        return torch.clamp((a_phys - self.action_center) / self.action_scale, -1.0, 1.0)
+
+    def forward(self, depth: torch.Tensor, state: torch.Tensor | None = None) -> torch.Tensor:
+        """Deterministic physical action (B, action_dim), or (B, 1) action index for categorical."""
+        a = self.deterministic(self.encoder(depth, state))
+        return a if self.cfg.kind == "categorical" else self.to_physical(a)
+
+
+def squashed_gaussian_sample(
+    mean: torch.Tensor, log_std: torch.Tensor, eps: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """a = tanh(mean + std * eps) and log p(a) (B,) of the squashed density on (-1, 1)^d.
+
+    log p(a) = sum_i [log N(u_i; mean_i, std_i) - log(1 - tanh(u_i)^2)], the tanh Jacobian computed
+    stably as 2 (log 2 - u - softplus(-2u)). Add -sum(log scale) for the density of physical actions.
+    """
+    u = mean + log_std.exp() * eps
+    normal_lp = -0.5 * eps.pow(2) - log_std - 0.5 * math.log(2 * math.pi)
+    jac = 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))
+    return torch.tanh(u), (normal_lp - jac).sum(dim=1)
+
+
+class Critic(nn.Module):
+    """Encoder + action -> twin Q heads (one shared encoder, SAC-AE/DrQ practice).
+
+    Continuous: q(feat, a_norm) -> (q1, q2), each (B,). Categorical: q_all(feat) -> (B, n) twice.
+    """
+
+    def __init__(self, cfg: ActorConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.encoder = Encoder(cfg.encoder)
+        d = self.encoder.out_dim
+        discrete = cfg.kind == "categorical"
+        inp = d if discrete else d + cfg.action_dim
+        out = cfg.action_dim if discrete else 1
+        self.q1 = _mlp(inp, cfg.hidden_dim, out)
+        self.q2 = _mlp(inp, cfg.hidden_dim, out)
+
+    def q(self, feat: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.cfg.kind == "categorical":
+            q1, q2 = self.q1(feat), self.q2(feat)
+            idx = action.long().view(-1, 1)
+            return q1.gather(1, idx).squeeze(1), q2.gather(1, idx).squeeze(1)
+        x = torch.cat([feat, action], dim=1)
+        return self.q1(x).squeeze(1), self.q2(x).squeeze(1)
+
+    def q_all(self, feat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.q1(feat), self.q2(feat)
+
+    def forward(
+        self, depth: torch.Tensor, state: torch.Tensor | None, action: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.q(self.encoder(depth, state), action)
+
+
+def build_actor(cfg: ActorConfig) -> Actor:
+    """A self-contained actor (its own encoder) as used for inference and export."""
+    return Actor(cfg)

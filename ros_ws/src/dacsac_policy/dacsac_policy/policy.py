@@ -1,0 +1,138 @@
+"""Inference wrapper around one actor: depth in metres + heading state -> physical action.
+
+Used by policy_node, evaluation and export. No trainer or simulator imports.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from dacsac_policy.networks import Actor, ActorConfig, squashed_gaussian_sample
+from dacsac_policy.preprocess import depth_to_input
+from dacsac_policy.weights import (
+    WeightsError,
+    check_version,
+    decode_weights,
+    encode_weights,
+    validate_state_dict,
+)
+
+DEFAULT_MAX_RANGE_M = 10.0
+
+
+class Policy:
+    """A frozen actor for acting.
+
+    ``act(depth_m, state, deterministic)`` takes depth in metres ((H, W) or (1, H, W), any size;
+    no-return pixels may be NaN/0/inf) and the heading state (cos, sin), and returns a float32 array
+    ``[forward speed m/s, yaw rate rad/s]`` (continuous) or an int action index (discrete).
+    ``version`` is the weight version loaded; ``load_weights`` swaps in a newer payload after
+    validating it, leaving the old weights in place on any error.
+    """
+
+    def __init__(
+        self,
+        config: ActorConfig,
+        state_dict: dict[str, torch.Tensor] | None = None,
+        version: int = 0,
+        max_range_m: float = DEFAULT_MAX_RANGE_M,
+        seed: int | None = None,
+    ) -> None:
+        self.config = config
+        self.max_range_m = float(max_range_m)
+        self.version = int(version)
+        self.actor = Actor(config).eval()
+        for p in self.actor.parameters():
+            p.requires_grad_(False)
+        if state_dict is not None:
+            validate_state_dict(state_dict, self.actor)
+            self.actor.load_state_dict(state_dict)
+        self._gen = torch.Generator().manual_seed(seed if seed is not None else 0)
+
+    # construction -----------------------------------------------------------------------------
+    @classmethod
+    def from_weights(cls, payload: bytes, seed: int | None = None) -> Policy:
+        """Build from a ``weights.encode_weights`` payload whose meta carries the ActorConfig."""
+        state, meta = decode_weights(payload)
+        if not isinstance(meta.get("config"), dict):
+            raise WeightsError("weights payload has no actor config")
+        try:
+            cfg = ActorConfig.from_dict(meta["config"])
+        except (TypeError, ValueError) as exc:
+            raise WeightsError(f"weights payload has an invalid actor config: {exc}") from exc
+        max_range = float(meta.get("max_range_m", DEFAULT_MAX_RANGE_M))
+        return cls(cfg, state, version=meta["version"], max_range_m=max_range, seed=seed)
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, seed: int | None = None) -> Policy:
+        """Build from a trainer checkpoint (``torch.load(weights_only=True)``, key ``actor_weights``)
+        or from a raw ``.safetensors`` actor payload. Raises WeightsError if missing or unreadable."""
+        path = Path(path)
+        if not path.is_file():
+            raise WeightsError(f"checkpoint {path} does not exist")
+        raw = path.read_bytes()
+        if path.suffix == ".safetensors":
+            return cls.from_weights(raw, seed=seed)
+        try:
+            ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        except Exception as exc:  # torch raises many types for corrupt files
+            raise WeightsError(f"checkpoint {path} cannot be read: {exc}") from exc
+        if not isinstance(ckpt, dict) or "actor_weights" not in ckpt:
+            raise WeightsError(f"checkpoint {path} has no 'actor_weights' entry")
+        return cls.from_weights(ckpt["actor_weights"].numpy().tobytes(), seed=seed)
+
+    def to_weights(self) -> bytes:
+        """This policy as a payload (config, version, max range)."""
+        meta = {"version": self.version, "config": self.config.to_dict(), "max_range_m": self.max_range_m}
+        return encode_weights(self.actor.state_dict(), meta)
+
+    def load_weights(self, payload: bytes, require_newer: bool = True) -> int:
+        """Validate and swap in new weights; return the new version. Raises WeightsError, keeping the
+        current weights, if the payload is garbage, its config or shapes differ, or it is not newer."""
+        state, meta = decode_weights(payload)
+        if meta.get("config") != self.config.to_dict():
+            raise WeightsError("weights payload was made for a different actor config")
+        check_version(meta["version"], self.version if require_newer else None)
+        validate_state_dict(state, self.actor)
+        fresh = Actor(self.config).eval()
+        fresh.load_state_dict(state)
+        for p in fresh.parameters():
+            p.requires_grad_(False)
+        self.actor = fresh
+        self.version = meta["version"]
+        return self.version
+
+    # acting -----------------------------------------------------------------------------------
+    def prepare(self, depth_m: np.ndarray, state: Any = None) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Depth metres + state -> batched network tensors (1, 1, S, S), (1, state_dim) or None."""
+        x = torch.from_numpy(depth_to_input(depth_m, self.config.encoder.input_size, self.max_range_m))[None]
+        if self.config.encoder.state_dim == 0:
+            return x, None
+        if state is None:
+            raise ValueError("this policy needs the heading state (cos, sin)")
+        s = torch.as_tensor(np.asarray(state, dtype=np.float32).reshape(1, -1))
+        return x, s
+
+    @torch.inference_mode()
+    def act(self, depth_m: np.ndarray, state: Any = None, deterministic: bool = True) -> np.ndarray | int:
+        """One observation -> physical action (float32 [v m/s, yaw rate rad/s]) or discrete index."""
+        x, s = self.prepare(depth_m, state)
+        actor = self.actor
+        feat = actor.encoder(x, s)
+        if self.config.kind == "categorical":
+            logits, _ = actor.dist_params(feat)
+            if deterministic:
+                return int(logits.argmax(dim=1).item())
+            probs = torch.softmax(logits, dim=1)
+            return int(torch.multinomial(probs, 1, generator=self._gen).item())
+        if deterministic or self.config.kind == "deterministic":
+            a = actor.deterministic(feat)
+        else:
+            mean, log_std = actor.dist_params(feat)
+            eps = torch.randn(mean.shape, generator=self._gen)
+            a, _ = squashed_gaussian_sample(mean, log_std, eps)
+        return actor.to_physical(a)[0].numpy().astype(np.float32)
