@@ -1,0 +1,80 @@
+"""EnvConfig: every knob of the corridor environment (re-exported as uav_sim.env.EnvConfig)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from uav_sim.depth import CameraConfig, DepthNoise
+from uav_sim.dynamics import DynamicsConfig
+from uav_sim.task import RewardConfig
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Configuration of CorridorEnv / CorridorVectorEnv. Units: m, s, rad (degrees where named _deg).
+
+    Camera: image_width x image_height pixels, hfov_deg horizontal field of view, max_range far plane
+    (m; no-return pixels read it). renderer: 'analytic' (NumPy ray caster) or 'pybullet'
+    (TinyRenderer). collision: 'analytic' (exact primitive distances) or 'pybullet' (contact points of
+    the drone body in the PyBullet scene).
+    Control: control_period (s) per env step, max_steps per episode, forward speed in [v_min, v_max]
+    (m/s), yaw rate in [-yaw_rate_max, yaw_rate_max] (rad/s). action_mode 'continuous' (Box) or
+    'discrete' (Discrete(3): forward, left, right = discrete_actions, (v, yaw rate) pairs; None picks
+    (v_max, 0), (mid speed, +yaw_rate_max), (mid speed, -yaw_rate_max)).
+    Randomness (all seeded): start_jitter_xy (m, uniform +-), start_jitter_z (m), start_jitter_yaw_deg,
+    actuation noise and gusts in `dynamics`, depth noise in `depth_noise`.
+    include_state: observation is a Dict with "depth" and "state" (cos, sin of the heading error to the
+    goal); False gives the plain depth Box.
+    """
+
+    image_width: int = 64
+    image_height: int = 64
+    hfov_deg: float = 90.0
+    max_range: float = 20.0
+    renderer: str = "analytic"
+    collision: str = "analytic"
+    control_period: float = 0.25
+    max_steps: int = 400
+    v_min: float = 0.5
+    v_max: float = 2.0
+    yaw_rate_max: float = math.radians(60.0)
+    action_mode: str = "continuous"
+    discrete_actions: tuple[tuple[float, float], ...] | None = None
+    include_state: bool = True
+    start_jitter_xy: float = 0.3
+    start_jitter_z: float = 0.1
+    start_jitter_yaw_deg: float = 5.0
+    camera_forward_offset: float = 0.0
+    dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
+    depth_noise: DepthNoise = field(default_factory=DepthNoise)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+
+    def __post_init__(self) -> None:
+        if self.renderer not in ("analytic", "pybullet"):
+            raise ValueError(f"EnvConfig.renderer: {self.renderer!r} is not 'analytic' or 'pybullet'")
+        if self.collision not in ("analytic", "pybullet"):
+            raise ValueError(f"EnvConfig.collision: {self.collision!r} is not 'analytic' or 'pybullet'")
+        if self.action_mode not in ("continuous", "discrete"):
+            raise ValueError(f"EnvConfig.action_mode: {self.action_mode!r} is not 'continuous' or 'discrete'")
+        if not 0 <= self.v_min <= self.v_max:
+            raise ValueError("EnvConfig: need 0 <= v_min <= v_max")
+        if self.control_period <= 0 or self.max_steps <= 0:
+            raise ValueError("EnvConfig: control_period and max_steps must be > 0")
+
+    @property
+    def camera(self) -> CameraConfig:
+        return CameraConfig(
+            width=self.image_width,
+            height=self.image_height,
+            hfov_deg=self.hfov_deg,
+            max_range=self.max_range,
+            forward_offset=self.camera_forward_offset,
+        )
+
+    def discrete_table(self) -> tuple[tuple[float, float], ...]:
+        """The (v, yaw rate) presets of the discrete actions: forward, turn left, turn right."""
+        if self.discrete_actions is not None:
+            return self.discrete_actions
+        mid = 0.5 * (self.v_min + self.v_max)
+        return ((self.v_max, 0.0), (mid, self.yaw_rate_max), (mid, -self.yaw_rate_max))

@@ -1,0 +1,254 @@
+"""Forward depth cameras with one interface and two backends.
+
+Output: metric z-depth (metres along the optical axis, not ray length), float32, shape (H, W) or
+(B, H, W); row 0 is the top of the image, column 0 its left (camera optical frame: z forward, x right,
+y down). Pixels with no return within `max_range` read `max_range` (the far clipping plane).
+
+Pixel sampling follows PyBullet's TinyRenderer, which samples each pixel at its corner, not its centre:
+pixel (i, j) looks along normalized device coordinates x = -1 + 2 j / W, y = 1 - 2 (i + 1) / H, so the
+two backends produce the same image for the same pose. The horizontal field of view is `hfov_deg`; the
+vertical one follows from the aspect ratio (tan(vfov/2) = tan(hfov/2) * H / W).
+
+Assumption (holds by construction, see dynamics.py): the camera is level, roll = pitch = 0, it only
+yaws. The analytic caster exploits it: a hit on a full-height vertical surface (side/end walls,
+cylinders and wall pieces that span floor to ceiling) depends only on the image column, a hit on the
+floor or ceiling only on the row, so an image is min(column depth, row depth); shorter obstacles take
+a slower per-pixel path.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from uav_sim.geometry import world_arrays
+from uav_sim.world import World
+
+_EPS = 1e-12
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Depth camera intrinsics and mounting.
+
+    width, height: pixels. hfov_deg: horizontal field of view (deg). max_range: far plane (m).
+    near: near plane (m). forward_offset / up_offset: camera position relative to the drone centre (m),
+    along the body x axis and world z.
+    """
+
+    width: int = 64
+    height: int = 64
+    hfov_deg: float = 90.0
+    max_range: float = 20.0
+    near: float = 0.05
+    forward_offset: float = 0.0
+    up_offset: float = 0.0
+
+    @property
+    def tan_half_h(self) -> float:
+        return math.tan(math.radians(self.hfov_deg) / 2.0)
+
+    @property
+    def tan_half_v(self) -> float:
+        return self.tan_half_h * self.height / self.width
+
+    @property
+    def vfov_deg(self) -> float:
+        return math.degrees(2.0 * math.atan(self.tan_half_v))
+
+    def column_slopes(self) -> NDArray[np.float64]:
+        """(W,) rightward ray slope per column (TinyRenderer corner sampling)."""
+        j = np.arange(self.width, dtype=np.float64)
+        return (-1.0 + 2.0 * j / self.width) * self.tan_half_h
+
+    def row_slopes(self) -> NDArray[np.float64]:
+        """(H,) upward ray slope per row (TinyRenderer corner sampling)."""
+        i = np.arange(self.height, dtype=np.float64)
+        return (1.0 - 2.0 * (i + 1.0) / self.height) * self.tan_half_v
+
+
+def camera_positions(
+    cfg: CameraConfig, pos: NDArray[np.float64], yaw: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Camera centres (B, 3) for drone centres pos (B, 3) and yaws (B,)."""
+    off = np.stack(
+        [
+            cfg.forward_offset * np.cos(yaw),
+            cfg.forward_offset * np.sin(yaw),
+            np.full_like(yaw, cfg.up_offset),
+        ],
+        1,
+    )
+    return pos + off
+
+
+class DepthCamera(Protocol):
+    """Common interface of the depth backends."""
+
+    config: CameraConfig
+
+    def render(self, pos: ArrayLike, yaw: float) -> NDArray[np.float32]:
+        """(H, W) depth for one drone centre pos (3,) m and yaw (rad)."""
+        ...
+
+    def render_batch(self, pos: ArrayLike, yaw: ArrayLike) -> NDArray[np.float32]:
+        """(B, H, W) depth for drone centres (B, 3) and yaws (B,)."""
+        ...
+
+
+class AnalyticDepthCamera:
+    """Vectorized NumPy ray caster over a World's primitives (level camera)."""
+
+    def __init__(self, world: World, config: CameraConfig = CameraConfig()) -> None:
+        self.config = config
+        self.set_world(world)
+        self._a = config.column_slopes()
+        self._b = config.row_slopes()
+
+    def set_world(self, world: World) -> None:
+        self.world = world
+        arr = world_arrays(world)
+        h = world.corridor.height
+        full_c = arr.cyl[:, 3] >= h - 1e-9
+        self._cyl_full, self._cyl_part = arr.cyl[full_c], arr.cyl[~full_c]
+        full_b = (arr.box[:, 4] <= 1e-9) & (arr.box[:, 5] >= h - 1e-9)
+        self._box_full, self._box_part = arr.box[full_b], arr.box[~full_b]
+        self._dims = arr.dims
+
+    def render(self, pos: ArrayLike, yaw: float) -> NDArray[np.float32]:
+        return self.render_batch(np.asarray(pos, dtype=np.float64)[None], np.array([yaw], dtype=np.float64))[
+            0
+        ]
+
+    def render_batch(self, pos: ArrayLike, yaw: ArrayLike) -> NDArray[np.float32]:
+        cfg = self.config
+        pos = np.asarray(pos, dtype=np.float64).reshape(-1, 3)
+        yaw = np.asarray(yaw, dtype=np.float64).reshape(-1)
+        cam = camera_positions(cfg, pos, yaw)
+        x0, y0, z0 = cam[:, 0:1], cam[:, 1:2], cam[:, 2:3]
+        c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+        # horizontal ray direction per column: forward + a * right, right = (sin, -cos)
+        dx = c + self._a[None, :] * s
+        dy = s - self._a[None, :] * c
+        dx = np.where(np.abs(dx) < _EPS, _EPS, dx)
+        dy = np.where(np.abs(dy) < _EPS, _EPS, dy)
+        length, width, height = self._dims
+        half = width / 2.0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_col = np.minimum(
+                np.where(dy > 0, (half - y0) / dy, (-half - y0) / dy),
+                np.where(dx > 0, (length - x0) / dx, (0.0 - x0) / dx),
+            )
+            if len(self._cyl_full):
+                t_col = np.minimum(t_col, _cylinder_side(self._cyl_full, x0, y0, dx, dy)[0].min(axis=1))
+            if len(self._box_full):
+                t_col = np.minimum(t_col, _box_slab(self._box_full, x0, y0, dx, dy)[0].min(axis=1))
+            b = self._b[None, :]
+            t_row = np.where(b > 0, (height - z0) / b, np.where(b < 0, -z0 / b, np.inf))
+        depth = np.minimum(t_col[:, None, :], t_row[:, :, None])
+        if len(self._cyl_part) or len(self._box_part):
+            depth = np.minimum(depth, self._partial(x0, y0, z0, dx, dy))
+        out = np.minimum(depth, cfg.max_range).astype(np.float32)
+        return out
+
+    def _partial(self, x0, y0, z0, dx, dy) -> NDArray[np.float64]:
+        """Per-pixel depth (B, H, W) of obstacles that do not span floor to ceiling."""
+        b = self._b[None, :, None]  # (1, H, 1)
+        z0e = z0[:, :, None]  # (B, 1, 1)
+        best = np.full((x0.shape[0], len(self._b), dx.shape[1]), np.inf)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bb = np.where(np.abs(b) < _EPS, _EPS, b)
+            for cyl in self._cyl_part:
+                t_side, _ = _cylinder_side(cyl[None], x0, y0, dx, dy)
+                t_side = t_side[:, 0][:, None, :]  # (B, 1, W)
+                z_hit = z0e + b * t_side
+                side = np.where((z_hit >= 0) & (z_hit <= cyl[3]), t_side, np.inf)
+                t_cap = (cyl[3] - z0e) / bb  # (B, H, 1)
+                px = x0[:, :, None] + t_cap * dx[:, None, :] - cyl[0]
+                py = y0[:, :, None] + t_cap * dy[:, None, :] - cyl[1]
+                cap = np.where((t_cap > 0) & (px * px + py * py <= cyl[2] ** 2), t_cap, np.inf)
+                best = np.minimum(best, np.minimum(side, cap))
+            for box in self._box_part:
+                t_in, t_out = _box_slab(box[None], x0, y0, dx, dy, keep_exit=True)
+                t_in, t_out = t_in[:, 0][:, None, :], t_out[:, 0][:, None, :]
+                tz1 = (box[4] - z0e) / bb
+                tz2 = (box[5] - z0e) / bb
+                t_enter = np.maximum(t_in, np.minimum(tz1, tz2))
+                t_exit = np.minimum(t_out, np.maximum(tz1, tz2))
+                hit = (t_enter <= t_exit) & (t_enter > 0)
+                best = np.minimum(best, np.where(hit, t_enter, np.inf))
+        return best
+
+
+def _cylinder_side(cyl, x0, y0, dx, dy):
+    """First positive hit parameter of column rays with vertical cylinder sides: (B, K, W), +inf if none."""
+    ox = x0[:, None, :] - cyl[None, :, 0:1]
+    oy = y0[:, None, :] - cyl[None, :, 1:2]
+    dxe, dye = dx[:, None, :], dy[:, None, :]
+    a = dxe * dxe + dye * dye
+    bq = ox * dxe + oy * dye
+    cq = ox * ox + oy * oy - cyl[None, :, 2:3] ** 2
+    disc = bq * bq - a * cq
+    t = (-bq - np.sqrt(np.maximum(disc, 0.0))) / a
+    return np.where((disc >= 0) & (t > 0), t, np.inf), None
+
+
+def _box_slab(box, x0, y0, dx, dy, keep_exit: bool = False):
+    """Entry parameter (B, K, W) of column rays into boxes' xy footprints (+inf if missed)."""
+    x0e, y0e = x0[:, None, :], y0[:, None, :]
+    dxe, dye = dx[:, None, :], dy[:, None, :]
+    tx1 = (box[None, :, 0:1] - x0e) / dxe
+    tx2 = (box[None, :, 1:2] - x0e) / dxe
+    ty1 = (box[None, :, 2:3] - y0e) / dye
+    ty2 = (box[None, :, 3:4] - y0e) / dye
+    t_in = np.maximum(np.minimum(tx1, tx2), np.minimum(ty1, ty2))
+    t_out = np.minimum(np.maximum(tx1, tx2), np.maximum(ty1, ty2))
+    if keep_exit:
+        return np.where(t_out >= np.maximum(t_in, 0.0), t_in, np.inf), t_out
+    return np.where((t_in <= t_out) & (t_in > 0), t_in, np.inf), None
+
+
+@dataclass(frozen=True)
+class DepthNoise:
+    """Optional sensor noise for sim-to-real training (all zero = clean images).
+
+    std_m + std_rel * depth: standard deviation (m) of additive Gaussian noise; the result is clipped to
+    [0, max_range]. dropout: probability that a pixel is invalid; invalid pixels read `dropout_value`
+    (0.0 by default, as many real depth cameras report missing data).
+    """
+
+    std_m: float = 0.0
+    std_rel: float = 0.0
+    dropout: float = 0.0
+    dropout_value: float = 0.0
+
+    @property
+    def enabled(self) -> bool:
+        return self.std_m > 0 or self.std_rel > 0 or self.dropout > 0
+
+    def apply(
+        self, depth: NDArray[np.float32], rng: np.random.Generator, max_range: float
+    ) -> NDArray[np.float32]:
+        """Noisy copy of one image (any shape), drawing from rng a fixed number of variates."""
+        if not self.enabled:
+            return depth
+        sigma = self.std_m + self.std_rel * depth
+        noisy = depth + sigma * rng.standard_normal(depth.shape).astype(np.float32)
+        noisy = np.clip(noisy, 0.0, max_range)
+        drop = rng.random(depth.shape) < self.dropout
+        return np.where(drop, np.float32(self.dropout_value), noisy).astype(np.float32)
+
+
+def make_camera(kind: str, world: World, config: CameraConfig = CameraConfig(), scene=None) -> DepthCamera:
+    """A depth camera backend: 'analytic' (NumPy) or 'pybullet' (TinyRenderer; needs or builds a Scene)."""
+    if kind == "analytic":
+        return AnalyticDepthCamera(world, config)
+    if kind == "pybullet":
+        from uav_sim.scene import PyBulletDepthCamera, Scene
+
+        return PyBulletDepthCamera(scene if scene is not None else Scene(world), config)
+    raise ValueError(f"unknown renderer {kind!r}: use 'analytic' or 'pybullet'")

@@ -1,0 +1,173 @@
+"""CorridorEnv: the Gymnasium environment (registered as ``uav_sim/Corridor-v0``).
+
+Observation: Dict {"depth": float32 (1, H, W) metres in [0, max_range], "state": float32 (2,) =
+(cos, sin) of the heading error to the goal}, or the plain depth Box when include_state=False.
+Action: Box([v_min, -yaw_rate_max], [v_max, yaw_rate_max]) = body forward speed (m/s) and yaw rate
+(rad/s), or Discrete(3) (forward, left, right) with action_mode="discrete". Out-of-range actions are
+clipped; non-finite ones are replaced by hover (zero velocity) and counted in info["invalid_actions"].
+
+Episode end: terminated on collision, arrival or height overrun; truncated when max_steps is reached
+(info["outcome"] == "max_steps", with the Table I penalty). Frames and units: docs/architecture.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from uav_sim.batch import CorridorBatch
+from uav_sim.config import EnvConfig
+from uav_sim.world import World, load_world
+
+__all__ = ["CorridorEnv", "DroneState", "EnvConfig", "make_spaces"]
+
+
+@dataclass(frozen=True)
+class DroneState:
+    """Odometry of the drone in the world frame ``odom``.
+
+    position (m), orientation quaternion (x, y, z, w) (level body: yaw only), linear_velocity (m/s,
+    world frame), yaw_rate (rad/s, body z = world z).
+    """
+
+    position: tuple[float, float, float]
+    orientation: tuple[float, float, float, float]
+    linear_velocity: tuple[float, float, float]
+    yaw_rate: float
+
+
+def make_spaces(config: EnvConfig) -> tuple[spaces.Space, spaces.Space]:
+    """(observation_space, action_space) of one environment for a config."""
+    depth = spaces.Box(
+        0.0, config.max_range, shape=(1, config.image_height, config.image_width), dtype=np.float32
+    )
+    if config.include_state:
+        obs: spaces.Space = spaces.Dict(
+            {"depth": depth, "state": spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)}
+        )
+    else:
+        obs = depth
+    if config.action_mode == "discrete":
+        act: spaces.Space = spaces.Discrete(3)
+    else:
+        act = spaces.Box(
+            low=np.array([config.v_min, -config.yaw_rate_max], dtype=np.float32),
+            high=np.array([config.v_max, config.yaw_rate_max], dtype=np.float32),
+            dtype=np.float32,
+        )
+    return obs, act
+
+
+def resolve_world(world: str | World, obstacle_order: str | None) -> World:
+    return world if isinstance(world, World) else load_world(world, obstacle_order)
+
+
+def action_to_command(action: Any, config: EnvConfig) -> NDArray[np.float64]:
+    """Map one action (Box array or Discrete index) to a [v, yaw rate] command (may be non-finite)."""
+    if config.action_mode == "discrete":
+        table = config.discrete_table()
+        idx = int(np.asarray(action).reshape(()))
+        if not 0 <= idx < len(table):
+            raise ValueError(f"discrete action {idx} is not in [0, {len(table)})")
+        return np.array(table[idx], dtype=np.float64)
+    return np.asarray(action, dtype=np.float64).reshape(2)
+
+
+class CorridorEnv(gym.Env):
+    """A drone flying a corridor world from depth images (the paper's task); see the module docstring."""
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(
+        self,
+        world: str | World = "env1",
+        obstacle_order: str | None = None,
+        seed: int | None = None,
+        config: EnvConfig | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        self.config = config if config is not None else EnvConfig()
+        self.render_mode = render_mode
+        self._world_spec = (world, obstacle_order)
+        self._core = CorridorBatch(1, resolve_world(world, obstacle_order), self.config)
+        self.observation_space, self.action_space = make_spaces(self.config)
+        self._init_seed = seed
+        self._needs_reset = True
+        self._trajectory: list[tuple[float, float]] = []
+
+    @property
+    def world(self) -> World:
+        return self._core.world
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if seed is None and self._init_seed is not None:
+            seed, self._init_seed = self._init_seed, None
+        super().reset(seed=seed)
+        options = options or {}
+        if "world" in options or "obstacle_order" in options:
+            spec = (
+                options.get("world", self._world_spec[0]),
+                options.get("obstacle_order", self._world_spec[1]),
+            )
+            if spec != self._world_spec:
+                self._core.set_world(resolve_world(*spec))
+                self._world_spec = spec
+        self._core.reset_one(0, self.np_random)
+        self._needs_reset = False
+        self._trajectory = [tuple(self._core.drones.pos[0, :2])]
+        return self._observe(), self._core.info(0)
+
+    def step(self, action: Any):
+        if self._needs_reset:
+            raise RuntimeError("CorridorEnv.step() called before reset() or after the episode ended")
+        cmd = action_to_command(action, self.config)
+        res = self._core.step(cmd[None], [self.np_random], np.array([True]))
+        terminated, truncated = bool(res.terminated[0]), bool(res.truncated[0])
+        self._needs_reset = terminated or truncated
+        self._trajectory.append(tuple(self._core.drones.pos[0, :2]))
+        return self._observe(), float(res.reward[0]), terminated, truncated, self._core.info(0)
+
+    def render(self) -> NDArray[np.uint8] | None:
+        """rgb_array: the current depth image as a grey picture (near = bright)."""
+        if self.render_mode != "rgb_array":
+            return None
+        d = self._core.depth()[0]
+        g = (255.0 * (1.0 - d / self.config.max_range)).astype(np.uint8)
+        return np.repeat(g[:, :, None], 3, axis=2)
+
+    def close(self) -> None:
+        self._core.close()
+
+    # ------------------------------------------------------------------ extras
+    def drone_state(self) -> DroneState:
+        """Position, orientation quaternion (x, y, z, w), world-frame velocity and yaw rate (odometry)."""
+        d = self._core.drones
+        yaw = float(d.yaw[0])
+        vel = d.velocity()[0]
+        return DroneState(
+            position=tuple(float(v) for v in d.pos[0]),
+            orientation=(0.0, 0.0, float(np.sin(yaw / 2.0)), float(np.cos(yaw / 2.0))),
+            linear_velocity=tuple(float(v) for v in vel),
+            yaw_rate=float(d.w[0]),
+        )
+
+    @property
+    def trajectory(self) -> NDArray[np.float64]:
+        """(N, 2) xy positions (m) flown in the current episode, for topview overlays."""
+        return np.array(self._trajectory, dtype=np.float64).reshape(-1, 2)
+
+    def _observe(self):
+        depth = self._core.depth()[0]
+        noise = self.config.depth_noise
+        if noise.enabled:
+            depth = noise.apply(depth, self.np_random, self.config.max_range)
+        depth = depth[None].astype(np.float32)
+        if not self.config.include_state:
+            return depth
+        return {"depth": depth, "state": self._core.state_features()[0]}
