@@ -15,6 +15,7 @@ from collections.abc import Sequence
 # (name, module, one-line help). ``bench`` groups its own sub-subcommands below.
 COMMANDS: list[tuple[str, str, str]] = [
     ("info", "dacsac_trainer.info", "show versions, paths and the ROS discovery setting"),
+    ("ros-train", "dacsac_trainer.stack", "train over the ROS 2 nodes (sim, policy, trainer processes)"),
 ]
 
 BENCH_COMMANDS: list[tuple[str, str, str]] = []

@@ -1,0 +1,130 @@
+"""The multi-process launcher (``dacsac ros-train``): process groups, clean shutdown, parameters."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from dacsac_trainer import stack
+
+# A child that ignores SIGINT and SIGTERM according to its arguments and spawns a grandchild.
+STUBBORN = textwrap.dedent(
+    """
+    import os, signal, subprocess, sys, time
+    mode = sys.argv[1]
+    if mode in ("ignore_int", "ignore_all"):
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if mode == "ignore_all":
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    if mode == "graceful":
+        def bye(*_):
+            print("saved checkpoint", flush=True)
+            sys.exit(0)
+        signal.signal(signal.SIGINT, bye)
+    grandchild = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)"])
+    print("pids", os.getpid(), grandchild.pid, flush=True)
+    while True:
+        time.sleep(0.05)
+    """
+)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # A zombie still answers kill(0); treat it as gone.
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().split(")")[-1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def test_supervisor_escalates_and_leaves_no_orphans(tmp_path: Path, monkeypatch) -> None:
+    sup = stack.Supervisor(tmp_path, dict(os.environ))
+    script = tmp_path / "stubborn.py"
+    script.write_text(STUBBORN)
+    children = []
+    for mode in ("graceful", "ignore_int", "ignore_all"):
+        spec = stack.ProcessSpec(mode, "none", "none", stop_grace_s=1.0)
+        monkeypatch.setattr(spec, "argv", lambda _exe=None, m=mode: [sys.executable, str(script), m])
+        children.append(sup.start(spec))
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and not all(any(x.startswith("pids") for x in c.tail)
+                                                  for c in children):
+        time.sleep(0.05)
+    pids = {c.spec.name: [int(x) for x in next(t for t in c.tail if t.startswith("pids")).split()[1:]]
+            for c in children}
+    t0 = time.monotonic()
+    codes = sup.stop(kill_after_s=1.0)
+    took = time.monotonic() - t0
+    assert codes["graceful"] == 0
+    assert codes["ignore_int"] == -signal.SIGTERM
+    assert codes["ignore_all"] == -signal.SIGKILL
+    assert took < 10
+    assert "saved checkpoint" in (tmp_path / "graceful.log").read_text()
+    time.sleep(0.3)
+    leftovers = [pid for group in pids.values() for pid in group if _alive(pid)]
+    assert leftovers == [], f"orphans left: {leftovers}"
+
+
+def test_child_environment_forces_localhost_unless_opted_in(monkeypatch) -> None:
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
+    monkeypatch.delenv("DACSAC_DISCOVERY_RANGE", raising=False)
+    assert stack.child_environment()["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert stack.child_environment("subnet")["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+    monkeypatch.setenv("DACSAC_DISCOVERY_RANGE", "SUBNET")
+    assert stack.child_environment()["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+    with pytest.raises(ValueError):
+        stack.discovery_range("everywhere")
+    assert stack.child_environment(domain_id=17)["ROS_DOMAIN_ID"] == "17"
+
+
+def test_specs_namespaces_and_parameters(tmp_path: Path) -> None:
+    cfg = tmp_path / "stack.yaml"
+    cfg.write_text(yaml.safe_dump({
+        "/dacsac_stack": {"ros__parameters": {"world": "env2", "episodes": 7, "num_sims": 1}},
+        "/**/trainer_node": {"ros__parameters": {"updates_per_step": 0.5}},
+    }))
+    parser = __import__("argparse").ArgumentParser()
+    stack.add_arguments(parser)
+    opts = stack.options_from_args(parser.parse_args(["--config", str(cfg), "--num-sims", "2",
+                                                      "--out", str(tmp_path / "o")]))
+    assert (opts.world, opts.episodes, opts.num_sims, opts.discovery) == ("env2", 7, 2, "LOCALHOST")
+    specs = stack.build_specs(opts)
+    assert [s.name for s in specs] == ["sim0", "policy0", "sim1", "policy1", "trainer"]
+    argv = specs[2].argv(Path("/bin/sim_node"))
+    assert argv[:4] == ["/bin/sim_node", "--ros-args", "-r", "__ns:=/sim1"]
+    assert ["--params-file", str(cfg)] == argv[4:6]
+    assert "world:=\"env2\"" in argv
+    trainer = specs[-1].argv(Path("/bin/trainer_node"))
+    assert "namespaces:=[\"sim0\", \"sim1\"]" in trainer and "episodes:=7" in trainer
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump({"/dacsac_stack": {"ros__parameters": {"wrold": "env1"}}}))
+    with pytest.raises(ValueError, match="wrold"):
+        stack.options_from_args(parser.parse_args(["--config", str(bad)]))
+
+
+def test_progress_lines_parse() -> None:
+    line = '[INFO] [trainer_node]: DACSAC_PROGRESS {"episode": 3, "success_rate": 0.5}'
+    assert stack.parse_progress(line) == {"episode": 3, "success_rate": 0.5}
+    assert stack.parse_progress("DACSAC_PROGRESS {broken") is None
+    assert stack.parse_progress("nothing here") is None
+
+
+def test_ros_train_help_runs() -> None:
+    code = "import sys; from dacsac_trainer.cli import main; sys.exit(main(['ros-train', '--help']))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    if "invalid choice" in out.stderr:
+        pytest.skip("ros-train is not registered in cli.py yet")
+    assert out.returncode == 0, out.stderr
+    assert "--num-sims" in out.stdout
