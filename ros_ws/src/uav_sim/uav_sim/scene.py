@@ -1,0 +1,151 @@
+"""PyBullet scene of a World (DIRECT mode, one BulletClient per scene so many coexist in a process).
+
+Static bodies: the corridor shell (floor, ceiling, side walls, end walls as boxes outside the free
+volume, tiled along x), one cylinder body per cylinder, one box body per solid wall piece. The drone is
+a sphere of the world's drone radius (mass 1 so Bullet reports its contacts with the static bodies; the
+simulation is never stepped); it is placed kinematically at the pose integrated by dynamics.py and has
+no visual shape, so the camera at its centre does not see it.
+
+`touching()` uses PyBullet contact points (the exact collision path); geometry.clearance() is the fast
+analytic path and tests check the two agree. PyBulletDepthCamera renders with ER_TINY_RENDERER and
+linearizes the z-buffer to metric z-depth.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import math
+
+import numpy as np
+import pybullet as pb
+from numpy.typing import ArrayLike, NDArray
+from pybullet_utils.bullet_client import BulletClient
+
+from uav_sim.depth import CameraConfig, camera_positions
+from uav_sim.world import World
+
+_SHELL = 0.5  # thickness (m) of the corridor's floor, ceiling and walls
+_TILE = 5.0  # length (m) of the shell tiles (keeps TinyRenderer triangles small)
+
+
+class Scene:
+    """The static world plus a drone body in a private PyBullet DIRECT client."""
+
+    def __init__(self, world: World) -> None:
+        self.world = world
+        self.client = BulletClient(connection_mode=pb.DIRECT)
+        self.client.setGravity(0, 0, 0)
+        self.static_bodies: list[int] = []
+        self._build()
+        c = self.client
+        shape = c.createCollisionShape(pb.GEOM_SPHERE, radius=world.drone_radius)
+        self.drone = c.createMultiBody(
+            baseMass=1.0, baseCollisionShapeIndex=shape, baseVisualShapeIndex=-1, basePosition=[0, 0, -10]
+        )
+
+    # ------------------------------------------------------------------ building
+    def _box(self, lo: ArrayLike, hi: ArrayLike, rgba=(0.7, 0.7, 0.7, 1.0)) -> int:
+        lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+        half = (hi - lo) / 2.0
+        c = self.client
+        col = c.createCollisionShape(pb.GEOM_BOX, halfExtents=half.tolist())
+        vis = c.createVisualShape(pb.GEOM_BOX, halfExtents=half.tolist(), rgbaColor=list(rgba))
+        body = c.createMultiBody(0.0, col, vis, basePosition=((lo + hi) / 2.0).tolist())
+        self.static_bodies.append(body)
+        return body
+
+    def _build(self) -> None:
+        w = self.world
+        length, width, height = w.corridor.length, w.corridor.width, w.corridor.height
+        half, s = width / 2.0, _SHELL
+        n_tiles = max(1, math.ceil(length / _TILE))
+        edges = np.linspace(0.0, length, n_tiles + 1)
+        for x0, x1 in itertools.pairwise(edges):
+            self._box([x0, -half - s, -s], [x1, half + s, 0.0])  # floor
+            self._box([x0, -half - s, height], [x1, half + s, height + s])  # ceiling
+            self._box([x0, half, 0.0], [x1, half + s, height])  # left wall (+y)
+            self._box([x0, -half - s, 0.0], [x1, -half, height])  # right wall (-y)
+        self._box([-s, -half, 0.0], [0.0, half, height])  # start end wall
+        self._box([length, -half, 0.0], [length + s, half, height])  # far end wall
+        c = self.client
+        for cyl in w.cylinders:
+            col = c.createCollisionShape(pb.GEOM_CYLINDER, radius=cyl.radius, height=cyl.height)
+            vis = c.createVisualShape(pb.GEOM_CYLINDER, radius=cyl.radius, length=cyl.height)
+            body = c.createMultiBody(0.0, col, vis, basePosition=[cyl.x, cyl.y, cyl.height / 2.0])
+            self.static_bodies.append(body)
+        for b in w.boxes:
+            self._box([b.x_min, b.y_min, b.z_min], [b.x_max, b.y_max, b.z_max])
+
+    def close(self) -> None:
+        if self.client is not None:
+            self.client.disconnect()
+            self.client = None
+
+    def __del__(self) -> None:
+        with contextlib.suppress(Exception):
+            self.close()
+
+    # ------------------------------------------------------------------ drone
+    def place_drone(self, pos: ArrayLike, yaw: float = 0.0) -> None:
+        """Put the drone body at pos (m) with yaw (rad), level."""
+        q = self.client.getQuaternionFromEuler([0.0, 0.0, float(yaw)])
+        self.client.resetBasePositionAndOrientation(self.drone, [float(v) for v in pos], q)
+
+    def touching(self, points: ArrayLike, radius: float | None = None) -> NDArray[np.bool_]:
+        """For each drone centre (M, 3): does the drone sphere touch a static body (contact distance < 0)?"""
+        if radius is not None and abs(radius - self.world.drone_radius) > 1e-9:
+            raise ValueError("Scene.touching: the drone body has the world's drone_radius")
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        c = self.client
+        out = np.zeros(len(pts), dtype=bool)
+        for i, p in enumerate(pts):
+            self.place_drone(p)
+            c.performCollisionDetection()
+            out[i] = any(cp[8] < 0.0 for cp in c.getContactPoints(bodyA=self.drone))
+        return out
+
+    def distance(self, point: ArrayLike, max_distance: float = 1.0) -> float:
+        """Signed distance (m) from the drone sphere surface at point to the nearest static body."""
+        self.place_drone(point)
+        best = max_distance
+        for b in self.static_bodies:
+            for cp in self.client.getClosestPoints(self.drone, b, distance=max_distance):
+                best = min(best, cp[8])
+        return best
+
+
+class PyBulletDepthCamera:
+    """Depth camera rendered by PyBullet's ER_TINY_RENDERER; same interface as AnalyticDepthCamera."""
+
+    def __init__(self, scene: Scene, config: CameraConfig | None = None) -> None:
+        self.scene = scene
+        self.config = config = config if config is not None else CameraConfig()
+        cfg = config
+        self._proj = scene.client.computeProjectionMatrixFOV(
+            fov=cfg.vfov_deg, aspect=cfg.width / cfg.height, nearVal=cfg.near, farVal=cfg.max_range
+        )
+
+    def render(self, pos: ArrayLike, yaw: float) -> NDArray[np.float32]:
+        cfg, c = self.config, self.scene.client
+        pos = np.asarray(pos, dtype=np.float64).reshape(1, 3)
+        eye = camera_positions(cfg, pos, np.array([float(yaw)]))[0]
+        fwd = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+        view = c.computeViewMatrix(eye.tolist(), (eye + fwd).tolist(), [0.0, 0.0, 1.0])
+        _, _, _, zbuf, _ = c.getCameraImage(
+            cfg.width,
+            cfg.height,
+            viewMatrix=view,
+            projectionMatrix=self._proj,
+            renderer=pb.ER_TINY_RENDERER,
+            flags=pb.ER_NO_SEGMENTATION_MASK,
+        )
+        zb = np.asarray(zbuf, dtype=np.float64).reshape(cfg.height, cfg.width)
+        near, far = cfg.near, cfg.max_range
+        depth = far * near / (far - (far - near) * zb)
+        return np.minimum(depth, far).astype(np.float32)
+
+    def render_batch(self, pos: ArrayLike, yaw: ArrayLike) -> NDArray[np.float32]:
+        pos = np.asarray(pos, dtype=np.float64).reshape(-1, 3)
+        yaw = np.asarray(yaw, dtype=np.float64).reshape(-1)
+        return np.stack([self.render(p, y) for p, y in zip(pos, yaw, strict=True)])
