@@ -1,0 +1,413 @@
+"""ROS 2 policy node: depth image (+ odometry and goal) -> body-frame velocity command.
+
+Topics (relative names, docs/architecture.md):
+  sub  depth/image      sensor_msgs/Image 32FC1 (m) or 16UC1 (mm), any size    reliable, depth 10
+  sub  odom             nav_msgs/Odometry (pose in odom)                        reliable, depth 10
+  sub  goal             geometry_msgs/PoseStamped in odom                       reliable, transient local
+  sub  policy/weights   dacsac_interfaces/PolicyWeights (safetensors/v1)        reliable, transient local
+  sub  emergency_stop   std_msgs/Bool (true = stop)                             reliable, transient local
+  pub  cmd_vel          geometry_msgs/TwistStamped (or Twist), stamp = stamp of the answered depth image
+  pub  /diagnostics     diagnostic_msgs/DiagnosticArray, 1 Hz: inference latency, weight version, counters
+
+Modes:
+  lockstep  each depth image is answered once the odometry with the same stamp is there (stamp-keyed
+            pairing, both orders of arrival); a republished observation is answered again. Time is
+            simulated and stands still between steps, so there is no staleness check.
+  realtime  each depth image is answered at once with the newest odometry; an image whose stamp is
+            older than `depth_timeout` (node clock, so set use_sim_time with a simulator) is answered
+            with zero velocity, and a watchdog publishes zero velocity while no depth has arrived for
+            `depth_timeout` (steady clock).
+
+Zero velocity (never a network output) is published when: no weights are loaded, the emergency stop
+is engaged, the image cannot be decoded (wrong step or size, unknown encoding, empty data), the heading
+state is unavailable, or the network output is not finite. Every such event is logged, throttled.
+
+Weights come from `checkpoint` at start-up and/or `policy/weights`; a payload is decoded and validated
+(format, config, shapes, dtypes, finite values, newer version) by dacsac_policy.policy / weights before
+it replaces the current actor. Callbacks run in one single-threaded executor, so a swap happens between
+two inferences, never during one.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections import OrderedDict
+from typing import Any
+
+import numpy as np
+import rclpy
+from dacsac_interfaces.msg import PolicyWeights
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
+from sensor_msgs.msg import Image
+from std_msgs.msg import Bool
+
+from dacsac_policy.policy import DEFAULT_MAX_RANGE_M, Policy
+from dacsac_policy.preprocess import ImageError, decode_depth_image, heading_state
+from dacsac_policy.weights import WEIGHTS_FORMAT, WeightsError
+
+MODES = ("lockstep", "realtime")
+PENDING_LIMIT = 32  # unpaired depth images / odometry messages kept in lockstep mode
+NS = 1_000_000_000
+
+
+def _reliable(depth: int, latched: bool = False) -> QoSProfile:
+    return QoSProfile(
+        depth=depth,
+        reliability=QoSReliabilityPolicy.RELIABLE,
+        durability=QoSDurabilityPolicy.TRANSIENT_LOCAL if latched else QoSDurabilityPolicy.VOLATILE,
+    )
+
+
+def _stamp_ns(stamp: Any) -> int:
+    return int(stamp.sec) * NS + int(stamp.nanosec)
+
+
+def _yaw_of(q: Any) -> float:
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def _float_range(lo: float, hi: float) -> list[FloatingPointRange]:
+    return [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+
+
+# name: (default, description, extra descriptor fields, read_only)
+PARAMETERS: dict[str, tuple[Any, str, dict[str, Any], bool]] = {
+    "checkpoint": ("", "trainer checkpoint (.pt) or actor payload (.safetensors) loaded at start-up; "
+                   "empty = wait for policy/weights", {}, True),
+    "deterministic": (True, "true: mean action (flight, evaluation); false: sample (training)", {}, False),
+    "seed": (-1, "seed of the action sampler; < 0 = 0", {"integer_range": [IntegerRange(
+        from_value=-1, to_value=2**31 - 1, step=1)]}, True),
+    "mode": ("lockstep", "lockstep (pair depth and odom by stamp) or realtime (newest odom, staleness "
+             "checks)", {}, True),
+    "cmd_vel_stamped": (True, "publish TwistStamped (true) or plain Twist (false) on cmd_vel", {}, True),
+    "max_speed": (2.0, "limit on |linear.x| (m/s)", {"floating_point_range": _float_range(0.0, 20.0)}, False),
+    "max_yaw_rate": (1.0471975511965976, "limit on |angular.z| (rad/s)",
+                     {"floating_point_range": _float_range(0.0, 10.0)}, False),
+    "depth_timeout": (0.5, "realtime: zero velocity when the newest depth is older than this (s)",
+                      {"floating_point_range": _float_range(0.01, 60.0)}, False),
+    "watchdog_period": (0.1, "realtime: how often the stale-depth watchdog runs (s)",
+                        {"floating_point_range": _float_range(0.01, 10.0)}, True),
+    "discrete_forward_speed": (1.0, "discrete policies: forward speed of every action (m/s)",
+                               {"floating_point_range": _float_range(0.0, 20.0)}, False),
+    "discrete_yaw_rate": (1.0471975511965976, "discrete policies: yaw rate of turn left / right (rad/s)",
+                          {"floating_point_range": _float_range(0.0, 10.0)}, False),
+    "max_range_m": (0.0, "depth no-return value and clip (m) used to decode images; 0 = the policy's own",
+                    {"floating_point_range": _float_range(0.0, 1000.0)}, False),
+    "diagnostics_period": (1.0, "seconds between /diagnostics messages",
+                           {"floating_point_range": _float_range(0.05, 60.0)}, True),
+    "warn_period": (5.0, "seconds between repeats of one warning",
+                    {"floating_point_range": _float_range(0.0, 3600.0)}, False),
+}
+
+
+def validate_parameters(values: dict[str, Any]) -> str | None:
+    """Cross-field checks the descriptors cannot express; returns an error text or None."""
+    if "mode" in values and values["mode"] not in MODES:
+        return f"mode must be one of {MODES}, got {values['mode']!r}"
+    return None
+
+
+class PolicyNode(Node):
+    """Answers depth images with velocity commands from a DAC-SAC actor."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("policy_node", **kwargs)
+        for name, (default, text, extra, read_only) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=read_only,
+                                                                      **extra))
+        self.p: dict[str, Any] = {name: self.get_parameter(name).value for name in PARAMETERS}
+        error = validate_parameters(self.p)
+        if error:
+            raise ValueError(error)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._last_warn: dict[str, float] = {}
+        self.policy: Policy | None = None
+        seed = int(self.p["seed"])
+        self._seed = seed if seed >= 0 else None
+        if self.p["checkpoint"]:
+            try:
+                self.policy = Policy.from_checkpoint(self.p["checkpoint"], seed=self._seed)
+            except WeightsError as exc:
+                raise ValueError(f"parameter checkpoint: {exc}") from exc
+            self.get_logger().info(f"loaded {self.p['checkpoint']} (weight version {self.policy.version})")
+
+        self._lockstep = self.p["mode"] == "lockstep"
+        self._pending_depth: OrderedDict[int, tuple[Any, np.ndarray]] = OrderedDict()
+        self._pending_odom: OrderedDict[int, Odometry] = OrderedDict()
+        self._odom: Odometry | None = None
+        self._goal: tuple[float, float] | None = None
+        self._estop = False
+        self._last_depth_steady: float | None = None
+        self._last_depth_stamp_ns: int | None = None
+        self._latencies: list[float] = []
+        self.stats = {"answered": 0, "zero": 0, "bad_images": 0, "weights_accepted": 0, "weights_rejected": 0}
+        self._last_error = ""
+
+        msg_type = TwistStamped if self.p["cmd_vel_stamped"] else Twist
+        self.cmd_pub = self.create_publisher(msg_type, "cmd_vel", _reliable(10))
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(Image, "depth/image", self._on_depth, _reliable(10))
+        self.create_subscription(Odometry, "odom", self._on_odom, _reliable(10))
+        self.create_subscription(PoseStamped, "goal", self._on_goal, _reliable(1, latched=True))
+        latched = _reliable(1, latched=True)
+        self.create_subscription(PolicyWeights, "policy/weights", self._on_weights, latched)
+        self.create_subscription(Bool, "emergency_stop", self._on_estop, _reliable(1, latched=True))
+        self.create_timer(float(self.p["diagnostics_period"]), self._publish_diagnostics)
+        if not self._lockstep:
+            self.create_timer(float(self.p["watchdog_period"]), self._watchdog)
+        state = f"weight version {self.policy.version}" if self.policy else "no weights yet (zero velocity)"
+        self.get_logger().info(f"policy_node ready: mode {self.p['mode']}, "
+                               f"{'deterministic' if self.p['deterministic'] else 'stochastic'}, {state}")
+
+    # parameters -------------------------------------------------------------------------------
+    def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
+        values = dict(self.p)
+        for param in params:
+            if param.name in PARAMETERS:
+                default = PARAMETERS[param.name][0]
+                if isinstance(default, float) and param.type_ == ParameterType.PARAMETER_INTEGER:
+                    values[param.name] = float(param.value)
+                else:
+                    values[param.name] = param.value
+        error = validate_parameters(values)
+        if error:
+            return SetParametersResult(successful=False, reason=error)
+        self.p = values
+        return SetParametersResult(successful=True)
+
+    # helpers ----------------------------------------------------------------------------------
+    def _warn(self, key: str, text: str, error: bool = False) -> None:
+        """Log `text` at most once per warn_period for each key."""
+        self._last_error = text
+        now = time.monotonic()
+        if now - self._last_warn.get(key, -math.inf) >= float(self.p["warn_period"]):
+            self._last_warn[key] = now
+            (self.get_logger().error if error else self.get_logger().warning)(text)
+
+    def _max_range(self) -> float:
+        if self.p["max_range_m"] > 0.0:
+            return float(self.p["max_range_m"])
+        return self.policy.max_range_m if self.policy is not None else DEFAULT_MAX_RANGE_M
+
+    def _publish(self, stamp: Any, v: float, w: float) -> None:
+        if self.p["cmd_vel_stamped"]:
+            msg = TwistStamped()
+            msg.header.stamp = stamp
+            msg.header.frame_id = "base_link"
+            twist = msg.twist
+        else:
+            msg = twist = Twist()
+        twist.linear.x = float(v)
+        twist.angular.z = float(w)
+        self.cmd_pub.publish(msg)
+
+    def _publish_zero(self, stamp: Any) -> None:
+        self.stats["zero"] += 1
+        self._publish(stamp, 0.0, 0.0)
+
+    # callbacks --------------------------------------------------------------------------------
+    def _on_estop(self, msg: Bool) -> None:
+        engaged = bool(msg.data)
+        if engaged != self._estop:
+            (self.get_logger().warning if engaged else self.get_logger().info)(
+                f"emergency stop {'ENGAGED: zero velocity' if engaged else 'released'}")
+        self._estop = engaged
+        if engaged:
+            self._publish_zero(self.get_clock().now().to_msg())
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        x, y = msg.pose.position.x, msg.pose.position.y
+        if not (math.isfinite(x) and math.isfinite(y)):
+            self._warn("goal", f"ignoring a goal with non-finite position ({x}, {y})")
+            return
+        self._goal = (float(x), float(y))
+
+    def _on_weights(self, msg: PolicyWeights) -> None:
+        try:
+            if msg.format != WEIGHTS_FORMAT:
+                raise WeightsError(f"format {msg.format!r} is not {WEIGHTS_FORMAT!r}")
+            payload = bytes(msg.payload)
+            if self.policy is None:
+                self.policy = Policy.from_weights(payload, seed=self._seed)
+                version = self.policy.version
+            else:
+                version = self.policy.load_weights(payload)
+        except Exception as exc:  # WeightsError, or anything a corrupt payload provokes
+            self.stats["weights_rejected"] += 1
+            self._warn("weights", f"dropped policy/weights (message version {msg.version}): {exc}",
+                       error=True)
+            return
+        self.stats["weights_accepted"] += 1
+        if msg.version != version:
+            self._warn("weights_version", f"policy/weights message says version {msg.version}, "
+                       f"its payload {version}; using the payload's")
+        self.get_logger().info(f"weights swapped in: version {version}")
+
+    def _on_odom(self, msg: Odometry) -> None:
+        self._odom = msg
+        if not self._lockstep:
+            return
+        key = _stamp_ns(msg.header.stamp)
+        pending = self._pending_depth.pop(key, None)
+        if pending is not None:
+            self._answer(pending[0], pending[1], msg)
+            return
+        self._pending_odom[key] = msg
+        while len(self._pending_odom) > PENDING_LIMIT:
+            self._pending_odom.popitem(last=False)
+
+    def _on_depth(self, msg: Image) -> None:
+        stamp = msg.header.stamp
+        self._last_depth_steady = time.monotonic()
+        self._last_depth_stamp_ns = _stamp_ns(stamp)
+        try:
+            depth = decode_depth_image(msg.encoding, msg.height, msg.width, msg.step, bytes(msg.data),
+                                       bool(msg.is_bigendian), self._max_range())
+        except ImageError as exc:
+            self.stats["bad_images"] += 1
+            self._warn("image", f"bad depth image ({exc}); zero velocity")
+            self._publish_zero(stamp)
+            return
+        if self._lockstep:
+            key = _stamp_ns(stamp)
+            odom = self._pending_odom.pop(key, None)
+            if odom is not None:
+                self._answer(stamp, depth, odom)
+                return
+            self._pending_depth[key] = (stamp, depth)
+            while len(self._pending_depth) > PENDING_LIMIT:
+                self._pending_depth.popitem(last=False)
+            return
+        age = (self.get_clock().now().nanoseconds - _stamp_ns(stamp)) / NS
+        if age > float(self.p["depth_timeout"]):
+            self._warn("stale", f"depth image is {age:.3f} s old (> depth_timeout "
+                       f"{self.p['depth_timeout']} s); zero velocity")
+            self._publish_zero(stamp)
+            return
+        self._answer(stamp, depth, self._odom)
+
+    def _watchdog(self) -> None:
+        timeout = float(self.p["depth_timeout"])
+        now = self.get_clock().now()
+        if self._last_depth_steady is None:
+            stale = True
+        else:
+            stale = time.monotonic() - self._last_depth_steady > timeout or (
+                (now.nanoseconds - (self._last_depth_stamp_ns or 0)) / NS > timeout)
+        if stale:
+            self._warn("watchdog", f"no depth image for more than depth_timeout {timeout} s; zero velocity")
+            self._publish_zero(now.to_msg())
+
+    # acting -----------------------------------------------------------------------------------
+    def _answer(self, stamp: Any, depth: np.ndarray, odom: Odometry | None) -> None:
+        if self._estop:
+            self._publish_zero(stamp)
+            return
+        policy = self.policy
+        if policy is None:
+            self._warn("no_weights", "no policy weights yet (checkpoint parameter or policy/weights); "
+                       "zero velocity")
+            self._publish_zero(stamp)
+            return
+        state = None
+        if policy.config.encoder.state_dim:
+            if odom is None or self._goal is None:
+                self._warn("state", f"no {'odom' if odom is None else 'goal'} yet for the heading state; "
+                           "zero velocity")
+                self._publish_zero(stamp)
+                return
+            pose = odom.pose.pose
+            state = heading_state(pose.position.x, pose.position.y, _yaw_of(pose.orientation), *self._goal)
+        t0 = time.perf_counter()
+        try:
+            action = policy.act(depth, state, deterministic=bool(self.p["deterministic"]))
+        except Exception as exc:  # a failing network must not kill the node
+            self._warn("inference", f"inference failed ({exc}); zero velocity", error=True)
+            self._publish_zero(stamp)
+            return
+        self._latencies.append(time.perf_counter() - t0)
+        if isinstance(action, int | np.integer):
+            v, w = self._discrete_twist(int(action))
+        else:
+            v, w = float(action[0]), float(action[1]) if len(action) > 1 else 0.0
+        if not (math.isfinite(v) and math.isfinite(w)):
+            self._warn("nan", f"network output is not finite ({v}, {w}); zero velocity", error=True)
+            self._publish_zero(stamp)
+            return
+        vmax, wmax = float(self.p["max_speed"]), float(self.p["max_yaw_rate"])
+        self.stats["answered"] += 1
+        self._publish(stamp, min(max(v, -vmax), vmax), min(max(w, -wmax), wmax))
+
+    def _discrete_twist(self, index: int) -> tuple[float, float]:
+        """Discrete action index (0 forward, 1 turn left, 2 turn right) -> (v, yaw rate)."""
+        v, w = float(self.p["discrete_forward_speed"]), float(self.p["discrete_yaw_rate"])
+        return {0: (v, 0.0), 1: (v, w), 2: (v, -w)}.get(index, (0.0, 0.0))
+
+    # diagnostics ------------------------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        lat, self._latencies = self._latencies, []
+        status = DiagnosticStatus()
+        status.name = f"{self.get_name()}: policy"
+        status.hardware_id = self.get_fully_qualified_name()
+        if self._estop:
+            status.level, status.message = DiagnosticStatus.WARN, "emergency stop engaged"
+        elif self.policy is None:
+            status.level, status.message = DiagnosticStatus.WARN, "no weights: publishing zero velocity"
+        else:
+            status.level, status.message = DiagnosticStatus.OK, "running"
+        values = {
+            "weight_version": str(self.policy.version) if self.policy else "none",
+            "inference_latency_ms_mean": f"{1e3 * float(np.mean(lat)):.3f}" if lat else "nan",
+            "inference_latency_ms_max": f"{1e3 * float(np.max(lat)):.3f}" if lat else "nan",
+            "inferences_in_period": str(len(lat)),
+            "mode": str(self.p["mode"]),
+            "deterministic": str(bool(self.p["deterministic"])).lower(),
+            "emergency_stop": str(self._estop).lower(),
+            "last_error": self._last_error,
+            **{k: str(v) for k, v in self.stats.items()},
+        }
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [status]
+        self.diag_pub.publish(msg)
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = PolicyNode()
+        rclpy.spin(node)
+    except (ValueError, ParameterException) as exc:
+        rclpy.logging.get_logger("policy_node").fatal(f"invalid parameter: {exc}")
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,161 @@
+"""Message conversion helpers of the simulator node (with sim_node, the only uav_sim module importing ROS).
+
+Frames and units follow docs/architecture.md: world frame ``odom`` (x along the corridor, z up), body
+frame ``base_link`` (x forward, z up), camera frame ``camera_optical`` (z forward, x right, y down).
+Depth images are 32FC1 metres along the optical axis; their data field is filled from the bytes of a
+float32 array (rclpy copies ``bytes`` into a uint8 sequence in microseconds, while a NumPy array or a
+memoryview goes through a per-element path that costs milliseconds per 64x64 image).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from dacsac_interfaces.msg import StepInfo
+from geometry_msgs.msg import PoseStamped, Quaternion
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, Image
+
+from uav_sim.task import OUTCOMES, Outcome
+
+NS_PER_S = 1_000_000_000
+_OUTCOME_CODE = {o.value: i for i, o in enumerate(OUTCOMES)}
+
+
+def time_from_ns(ns: int) -> Time:
+    """builtin_interfaces/Time from integer nanoseconds."""
+    return Time(sec=int(ns // NS_PER_S), nanosec=int(ns % NS_PER_S))
+
+
+def ns_from_time(t: Any) -> int:
+    """Integer nanoseconds of a builtin_interfaces/Time (or anything with sec and nanosec)."""
+    return int(t.sec) * NS_PER_S + int(t.nanosec)
+
+
+def clock_msg(ns: int) -> Clock:
+    return Clock(clock=time_from_ns(ns))
+
+
+def yaw_quaternion(yaw: float) -> Quaternion:
+    """Rotation about +z by yaw (rad) as a geometry_msgs/Quaternion."""
+    return Quaternion(x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw))
+
+
+def quaternion_to_matrix(q: tuple[float, float, float, float]) -> np.ndarray:
+    """3x3 rotation matrix (body -> world) of a unit quaternion (x, y, z, w)."""
+    x, y, z, w = q
+    n = math.sqrt(x * x + y * y + z * z + w * w) or 1.0
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def depth_image_msg(depth: np.ndarray, stamp: Time, frame_id: str = "camera_optical") -> Image:
+    """sensor_msgs/Image 32FC1 (metres) from a (H, W) or (1, H, W) float array."""
+    arr = np.ascontiguousarray(np.asarray(depth, dtype=np.float32).reshape(depth.shape[-2], depth.shape[-1]))
+    msg = Image()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.height, msg.width = int(arr.shape[0]), int(arr.shape[1])
+    msg.encoding = "32FC1"
+    msg.is_bigendian = int(sys.byteorder == "big")
+    msg.step = 4 * msg.width
+    msg.data = arr.tobytes()
+    return msg
+
+
+def camera_info_msg(
+    width: int, height: int, hfov_deg: float, stamp: Time, frame_id: str = "camera_optical"
+) -> CameraInfo:
+    """Ideal pinhole CameraInfo (no distortion) of the uav_sim depth camera.
+
+    Square pixels: fx = fy = (W / 2) / tan(hfov / 2) (uav_sim.depth: tan(vfov/2) = tan(hfov/2) H / W).
+    uav_sim samples pixel (i, j) at its corner, NDC x = -1 + 2 j / W, y = 1 - 2 (i + 1) / H (as
+    PyBullet's TinyRenderer does), so the ray of pixel (row i, column j) projects to u = j, v = i with
+    cx = W / 2 and cy = H / 2 - 1 in the ROS convention (integer coordinates at pixel centres).
+    """
+    fx = fy = 0.5 * width / math.tan(0.5 * math.radians(hfov_deg))
+    cx, cy = 0.5 * width, 0.5 * height - 1.0
+    msg = CameraInfo()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.width, msg.height = int(width), int(height)
+    msg.distortion_model = "plumb_bob"
+    msg.d = [0.0] * 5
+    msg.k = [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0]
+    msg.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+    msg.p = [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+    return msg
+
+
+def odometry_msg(
+    state: Any, stamp: Time, frame_id: str = "odom", child_frame_id: str = "base_link"
+) -> Odometry:
+    """nav_msgs/Odometry from a `uav_sim.env.DroneState` (position, orientation (x, y, z, w),
+    world-frame linear_velocity, yaw_rate): pose in odom, twist in base_link (the world velocity
+    rotated into the body frame)."""
+    msg = Odometry()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    p = msg.pose.pose.position
+    p.x, p.y, p.z = state.position
+    o = msg.pose.pose.orientation
+    o.x, o.y, o.z, o.w = state.orientation
+    body_v = quaternion_to_matrix(state.orientation).T @ np.asarray(state.linear_velocity, dtype=np.float64)
+    msg.twist.twist.linear.x, msg.twist.twist.linear.y, msg.twist.twist.linear.z = (float(v) for v in body_v)
+    msg.twist.twist.angular.z = float(state.yaw_rate)
+    return msg
+
+
+def goal_msg(goal: tuple[float, float, float], stamp: Time, frame_id: str = "odom") -> PoseStamped:
+    """The safety-zone centre as a PoseStamped (identity orientation)."""
+    msg = PoseStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in goal)
+    msg.pose.orientation.w = 1.0
+    return msg
+
+
+def outcome_code(outcome: Any) -> int:
+    """StepInfo.OUTCOME_* code of an Outcome or its string value."""
+    value = outcome.value if isinstance(outcome, Outcome) else str(outcome)
+    try:
+        return _OUTCOME_CODE[value]
+    except KeyError:
+        raise ValueError(f"unknown outcome {outcome!r}; expected one of {sorted(_OUTCOME_CODE)}") from None
+
+
+def step_info_msg(
+    stamp: Time,
+    episode_id: int,
+    step: int,
+    reward: float,
+    terminated: bool,
+    truncated: bool,
+    outcome: Any,
+    distance_to_goal: float,
+    frame_id: str = "odom",
+) -> StepInfo:
+    msg = StepInfo()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.episode_id = int(episode_id)
+    msg.step = int(step)
+    msg.reward = float(reward)
+    msg.terminated = bool(terminated)
+    msg.truncated = bool(truncated)
+    msg.outcome = outcome_code(outcome)
+    msg.distance_to_goal = float(distance_to_goal)
+    return msg

@@ -1,0 +1,366 @@
+"""ROS 2 simulator node: a thin adapter from topics, parameters and a service to uav_sim.env.CorridorEnv.
+
+Topics (relative names, docs/architecture.md), all stamped with simulated time:
+  pub  depth/image        sensor_msgs/Image 32FC1 metres, frame camera_optical        reliable, depth 10
+  pub  depth/camera_info  sensor_msgs/CameraInfo (pinhole K from hfov and size)       reliable, depth 10
+  pub  odom               nav_msgs/Odometry odom -> base_link, twist in base_link      reliable, depth 10
+  pub  step_info          dacsac_interfaces/StepInfo                                   reliable, depth 50
+  pub  goal               geometry_msgs/PoseStamped in odom (safety-zone centre)       reliable, latched
+  pub  /clock             rosgraph_msgs/Clock (simulated time)                         default
+  sub  cmd_vel            geometry_msgs/TwistStamped (plain Twist with cmd_vel_stamped:=false)
+  srv  reset              dacsac_interfaces/Reset
+
+Simulated time starts at `start_time` and advances by control_period per step; a reset advances it by
+one more period, so every observation of a run has its own stamp (trainers pair messages by stamp).
+
+Modes:
+  lockstep  Observation t (depth, camera_info, odom, step_info with one stamp t) is published; the sim
+            advances exactly one control period when the cmd_vel stamped t arrives (any Twist, in
+            plain-Twist mode) and publishes t+1. Commands with another stamp are ignored. If no
+            answer arrives within `republish_timeout` (wall clock) the observation is published again
+            with the same stamp, so a lost message never deadlocks the loop. After a terminal step the
+            sim waits for `reset` (or resets itself with auto_reset).
+  realtime  A wall-clock timer steps at the control rate with the newest command held; after
+            `command_timeout` without a command the drone hovers (zero velocity).
+
+Commands: linear.x (m/s) and angular.z (rad/s), body frame. Out-of-range values are clipped into the
+env's action space (by the env); a command of exactly zero (both fields) is applied as hover when
+`zero_command_hovers` (the env's forward-speed range starts at v_min > 0, so clipping would keep the
+drone flying); NaN/inf commands are dropped with a throttled warning.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any
+
+import numpy as np
+import rclpy
+from dacsac_interfaces.msg import StepInfo
+from dacsac_interfaces.srv import Reset
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, Image
+
+from uav_sim import ros_io
+from uav_sim.env import CorridorEnv, EnvConfig
+from uav_sim.world import WorldError, load_world
+
+MODES = ("lockstep", "realtime")
+RENDERERS = ("analytic", "pybullet")
+HOVER = np.array([math.nan, math.nan])  # CorridorEnv applies a non-finite action as hover (zero velocity)
+
+
+def _reliable(depth: int, latched: bool = False) -> QoSProfile:
+    return QoSProfile(
+        depth=depth,
+        reliability=QoSReliabilityPolicy.RELIABLE,
+        durability=QoSDurabilityPolicy.TRANSIENT_LOCAL if latched else QoSDurabilityPolicy.VOLATILE,
+    )
+
+
+def _float_range(lo: float, hi: float) -> dict[str, Any]:
+    return {"floating_point_range": [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]}
+
+
+def _int_range(lo: int, hi: int) -> dict[str, Any]:
+    return {"integer_range": [IntegerRange(from_value=lo, to_value=hi, step=1)]}
+
+
+# name: (default, description, descriptor extras, read_only)
+PARAMETERS: dict[str, tuple[Any, str, dict[str, Any], bool]] = {
+    "world": ("env1", "shipped world (env1, env2, env3) or YAML path; change it with the reset service",
+              {}, True),
+    "obstacle_order": ("", "wall order for worlds with slots, e.g. 45231; empty = the world's default",
+                       {}, True),
+    "seed": (-1, "RNG seed of the first episode; < 0 = unseeded", _int_range(-1, 2**62), True),
+    "renderer": ("analytic", "depth renderer: analytic (NumPy ray caster) or pybullet", {}, True),
+    "image_width": (64, "depth image width (px)", _int_range(8, 1024), True),
+    "image_height": (64, "depth image height (px)", _int_range(8, 1024), True),
+    "hfov_deg": (90.0, "horizontal field of view (deg)", _float_range(1.0, 179.0), True),
+    "max_range": (20.0, "depth far plane (m); no-return pixels read it", _float_range(0.1, 1000.0), True),
+    "control_period": (0.25, "simulated seconds per step (s)", _float_range(0.001, 10.0), True),
+    "max_steps": (400, "steps per episode before truncation", _int_range(1, 10**9), True),
+    "mode": ("lockstep", "lockstep (step on the answering cmd_vel) or realtime (timer at the control rate)",
+             {}, True),
+    "command_timeout": (0.5, "realtime: hover when the newest command is older than this (s, wall clock)",
+                        _float_range(0.0, 3600.0), False),
+    "republish_timeout": (1.0, "lockstep: publish the observation again after this long without an answer "
+                          "(s, wall clock)", _float_range(0.01, 3600.0), False),
+    "auto_reset": (False, "start a new episode right after a terminal step (flying without a trainer)",
+                   {}, False),
+    "cmd_vel_stamped": (True, "subscribe TwistStamped (true) or plain Twist (false) on cmd_vel", {}, True),
+    "zero_command_hovers": (True, "apply a command of exactly zero as hover instead of clipping it to v_min",
+                            {}, False),
+    "start_time": (1.0, "simulated time of the first observation (s)", _float_range(0.0, 1e9), True),
+    "warn_period": (5.0, "seconds between repeats of one warning", _float_range(0.0, 3600.0), False),
+}
+
+
+def validate_parameters(values: dict[str, Any]) -> str | None:
+    """Checks the descriptors cannot express; returns an error text or None."""
+    if values["mode"] not in MODES:
+        return f"mode must be one of {MODES}, got {values['mode']!r}"
+    if values["renderer"] not in RENDERERS:
+        return f"renderer must be one of {RENDERERS}, got {values['renderer']!r}"
+    return None
+
+
+def stamp_key(stamp: Any) -> int:
+    return ros_io.ns_from_time(stamp)
+
+
+class SimNode(Node):
+    """Publishes observations of one CorridorEnv and applies velocity commands to it."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("sim_node", **kwargs)
+        for name, (default, text, extra, read_only) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=read_only,
+                                                                      **extra))
+        self.p: dict[str, Any] = {name: self.get_parameter(name).value for name in PARAMETERS}
+        error = validate_parameters(self.p)
+        if error:
+            raise ValueError(error)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        config = EnvConfig(
+            image_width=int(self.p["image_width"]),
+            image_height=int(self.p["image_height"]),
+            hfov_deg=float(self.p["hfov_deg"]),
+            max_range=float(self.p["max_range"]),
+            renderer=str(self.p["renderer"]),
+            control_period=float(self.p["control_period"]),
+            max_steps=int(self.p["max_steps"]),
+        )
+        self.world_name = str(self.p["world"])
+        self.obstacle_order: str | None = str(self.p["obstacle_order"]) or None
+        try:
+            self.env = CorridorEnv(world=self.world_name, obstacle_order=self.obstacle_order, config=config)
+        except WorldError as exc:
+            raise ValueError(f"parameter world / obstacle_order: {exc}") from exc
+        low = np.asarray(self.env.action_space.low, dtype=np.float64)
+        high = np.asarray(self.env.action_space.high, dtype=np.float64)
+        self._bounds = (low, high)
+        self._period_ns = round(float(self.p["control_period"]) * ros_io.NS_PER_S)
+        self._clock_ns = round(float(self.p["start_time"]) * ros_io.NS_PER_S)
+        self._lockstep = self.p["mode"] == "lockstep"
+        self._last_warn: dict[str, float] = {}
+        self.episode_id = 0
+        self._obs: Any = None
+        self._info: dict[str, Any] = {}
+        self._reward = 0.0
+        self._terminated = self._truncated = False
+        self._last_publish = 0.0
+        self._command = HOVER.copy()
+        self._command_time = -math.inf
+        self.steps_total = 0
+
+        self.image_pub = self.create_publisher(Image, "depth/image", _reliable(10))
+        self.info_pub = self.create_publisher(CameraInfo, "depth/camera_info", _reliable(10))
+        self.odom_pub = self.create_publisher(Odometry, "odom", _reliable(10))
+        self.step_pub = self.create_publisher(StepInfo, "step_info", _reliable(50))
+        self.goal_pub = self.create_publisher(PoseStamped, "goal", _reliable(1, latched=True))
+        self.clock_pub = self.create_publisher(Clock, "/clock", 10)
+        cmd_type = TwistStamped if self.p["cmd_vel_stamped"] else Twist
+        self.create_subscription(cmd_type, "cmd_vel", self._on_cmd_vel, _reliable(10))
+        self.create_service(Reset, "reset", self._on_reset)
+
+        seed = int(self.p["seed"])
+        self._start_episode(seed if seed >= 0 else None, options=None)
+        period = float(self.p["control_period"])
+        if self._lockstep:
+            self.create_timer(min(0.05, float(self.p["republish_timeout"]) / 4), self._republish_check)
+        else:
+            self.create_timer(period, self._realtime_tick)
+            self.create_timer(0.25, self._republish_check)
+        self.get_logger().info(
+            f"sim_node ready: world {self.world_name} order {self.env.world.obstacle_order}, "
+            f"{self.p['mode']}, {config.image_width}x{config.image_height} {config.renderer}, "
+            f"period {period} s, max_steps {config.max_steps}")
+
+    # parameters -------------------------------------------------------------------------------
+    def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
+        values = dict(self.p)
+        for param in params:
+            if param.name in PARAMETERS:
+                default = PARAMETERS[param.name][0]
+                if isinstance(default, float) and param.type_ == ParameterType.PARAMETER_INTEGER:
+                    values[param.name] = float(param.value)
+                else:
+                    values[param.name] = param.value
+        error = validate_parameters(values)
+        if error:
+            return SetParametersResult(successful=False, reason=error)
+        self.p = values
+        return SetParametersResult(successful=True)
+
+    # helpers ----------------------------------------------------------------------------------
+    def _warn(self, key: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last_warn.get(key, -math.inf) >= float(self.p["warn_period"]):
+            self._last_warn[key] = now
+            self.get_logger().warning(text)
+
+    @property
+    def done(self) -> bool:
+        return self._terminated or self._truncated
+
+    @property
+    def stamp(self) -> Any:
+        return ros_io.time_from_ns(self._clock_ns)
+
+    def _start_episode(self, seed: int | None, options: dict[str, Any] | None) -> None:
+        if self.steps_total or self._obs is not None:
+            self._clock_ns += self._period_ns
+            self.episode_id += 1
+        self._obs, self._info = self.env.reset(seed=seed, options=options)
+        self._reward = 0.0
+        self._terminated = self._truncated = False
+        self._command, self._command_time = HOVER.copy(), -math.inf
+        self.goal_pub.publish(ros_io.goal_msg(self.env.world.goal, self.stamp))
+        self._publish_observation()
+
+    def _publish_observation(self) -> None:
+        stamp = self.stamp
+        depth = self._obs["depth"] if isinstance(self._obs, dict) else self._obs
+        self.clock_pub.publish(ros_io.clock_msg(self._clock_ns))
+        cfg = self.env.config
+        self.info_pub.publish(ros_io.camera_info_msg(cfg.image_width, cfg.image_height, cfg.hfov_deg, stamp))
+        self.odom_pub.publish(ros_io.odometry_msg(self.env.drone_state(), stamp))
+        info = self._info
+        self.step_pub.publish(ros_io.step_info_msg(
+            stamp, self.episode_id, int(info.get("step", 0)), self._reward, self._terminated, self._truncated,
+            info.get("outcome", "running"), float(info.get("distance_to_goal", 0.0))))
+        # depth last: a consumer that acts on the image finds odometry and step_info of its stamp already sent
+        self.image_pub.publish(ros_io.depth_image_msg(depth, stamp))
+        self._last_publish = time.monotonic()
+
+    def _step(self, action: np.ndarray) -> None:
+        self._obs, reward, self._terminated, self._truncated, self._info = self.env.step(action)
+        self._reward = float(reward)
+        self._clock_ns += self._period_ns
+        self.steps_total += 1
+        self._publish_observation()
+        if self.done:
+            info = self._info
+            self.get_logger().info(
+                f"episode {self.episode_id} ended: {info.get('outcome')} after {info.get('step')} steps, "
+                f"distance to goal {float(info.get('distance_to_goal', 0.0)):.2f} m")
+            if self.p["auto_reset"]:
+                self._start_episode(None, options=None)
+
+    def _action_from(self, twist: Any) -> np.ndarray | None:
+        """Twist -> env action (v, yaw rate); None for a non-finite command."""
+        v, w = float(twist.linear.x), float(twist.angular.z)
+        if not (math.isfinite(v) and math.isfinite(w)):
+            self._warn("nan", f"dropped a non-finite cmd_vel (linear.x={v}, angular.z={w})")
+            return None
+        if v == 0.0 and w == 0.0 and self.p["zero_command_hovers"]:
+            return HOVER.copy()
+        low, high = self._bounds
+        if not (low[0] <= v <= high[0] and low[1] <= w <= high[1]):
+            self._warn("range", f"cmd_vel ({v:.3f} m/s, {w:.3f} rad/s) is outside [{low[0]:.3f}, "
+                       f"{high[0]:.3f}] m/s x [{low[1]:.3f}, {high[1]:.3f}] rad/s; clipped")
+        return np.clip(np.array([v, w]), low, high)
+
+    # callbacks --------------------------------------------------------------------------------
+    def _on_cmd_vel(self, msg: Any) -> None:
+        stamped = isinstance(msg, TwistStamped)
+        action = self._action_from(msg.twist if stamped else msg)
+        if action is None:
+            return
+        if not self._lockstep:
+            self._command, self._command_time = action, time.monotonic()
+            return
+        if self.done:
+            return  # waiting for reset
+        if stamped and stamp_key(msg.header.stamp) != self._clock_ns:
+            self.get_logger().debug(f"ignored cmd_vel stamped {stamp_key(msg.header.stamp)} ns; "
+                                    f"waiting for {self._clock_ns} ns")
+            return
+        self._step(action)
+
+    def _realtime_tick(self) -> None:
+        if self.done:
+            return
+        fresh = time.monotonic() - self._command_time <= float(self.p["command_timeout"])
+        self._step(self._command if fresh else HOVER.copy())
+
+    def _republish_check(self) -> None:
+        """Publish the newest observation again after republish_timeout (lockstep: without an answer;
+        both modes: while waiting for reset after a terminal step)."""
+        if not (self._lockstep or self.done):
+            return
+        if time.monotonic() - self._last_publish >= float(self.p["republish_timeout"]):
+            self._publish_observation()
+
+    def _on_reset(self, request: Reset.Request, response: Reset.Response) -> Reset.Response:
+        world = request.world or self.world_name
+        if request.obstacle_order:
+            order: str | None = request.obstacle_order
+        else:  # empty keeps the current order, unless the world changes: then the new world's default
+            order = self.obstacle_order if world == self.world_name else None
+        seed = int(request.seed) if request.seed >= 0 else None
+        try:
+            load_world(world, order)  # validate before touching the env (its RNG and state stay as they are)
+        except (WorldError, OSError) as exc:
+            response.accepted = False
+            response.episode_id = self.episode_id
+            response.message = str(exc)
+            self.get_logger().warning(f"reset rejected: {exc}")
+            return response
+        try:
+            self._start_episode(seed, options={"world": world, "obstacle_order": order})
+        except Exception as exc:  # the env refused after all: report it, keep the node alive
+            response.accepted = False
+            response.episode_id = self.episode_id
+            response.message = f"reset failed: {exc}"
+            self.get_logger().error(response.message)
+            return response
+        self.world_name, self.obstacle_order = world, order
+        response.accepted = True
+        response.episode_id = self.episode_id
+        response.message = (f"episode {self.episode_id}: world {world}, obstacle order "
+                            f"{self.env.world.obstacle_order}, seed {'continued' if seed is None else seed}")
+        return response
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = SimNode()
+        rclpy.spin(node)
+    except (ValueError, ParameterException) as exc:
+        rclpy.logging.get_logger("sim_node").fatal(f"invalid parameter: {exc}")
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.env.close()
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
