@@ -1,0 +1,297 @@
+"""sim_node as a real process: lockstep and realtime stepping, reset service, bad input, bad parameters.
+
+The test process is the other ROS participant (a plain rclpy node in its own context on the test's
+ROS_DOMAIN_ID, localhost discovery only).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from dacsac_interfaces.msg import StepInfo  # noqa: E402
+from dacsac_interfaces.srv import Reset  # noqa: E402
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+EXE = REPO_ROOT / "ros_ws" / "install" / "uav_sim" / "lib" / "uav_sim" / "sim_node"
+NS = 1_000_000_000
+
+
+def _command() -> list[str]:
+    """What `ros2 run uav_sim sim_node` runs (the colcon-installed script), else the module."""
+    return [str(EXE)] if EXE.is_file() else [sys.executable, "-m", "uav_sim.sim_node"]
+
+
+def reliable(depth: int, latched: bool = False) -> QoSProfile:
+    durability = QoSDurabilityPolicy.TRANSIENT_LOCAL if latched else QoSDurabilityPolicy.VOLATILE
+    return QoSProfile(depth=depth, reliability=QoSReliabilityPolicy.RELIABLE, durability=durability)
+
+
+def stamp_ns(stamp: Any) -> int:
+    return int(stamp.sec) * NS + int(stamp.nanosec)
+
+
+class Proc:
+    """A node process whose output is kept for failure messages; killed at the end."""
+
+    def __init__(self, params: dict[str, Any], env: dict[str, str], log: Path) -> None:
+        args = [*_command(), "--ros-args"]
+        for k, v in params.items():
+            args += ["-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"]
+        self.log = log
+        self._out = open(log, "w")  # noqa: SIM115
+        self.proc = subprocess.Popen(args, env=env, stdout=self._out, stderr=subprocess.STDOUT, text=True)
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def output(self) -> str:
+        self._out.flush()
+        return self.log.read_text()[-4000:]
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=10)
+        self._out.close()
+
+
+class Client:
+    """The test's own ROS participant: subscribers that record, spin helpers."""
+
+    def __init__(self, domain_id: int, name: str) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.got: dict[str, list[Any]] = {}
+
+    def record(self, msg_type: Any, topic: str, qos: QoSProfile | int = 10) -> list[Any]:
+        box = self.got.setdefault(topic, [])
+        self.node.create_subscription(msg_type, topic, box.append, qos)
+        return box
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str = "") -> None:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def spin_for(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def call(self, client: Any, request: Any, timeout: float = 20.0) -> Any:
+        self.spin_until(client.service_is_ready, timeout, f"service {client.srv_name}")
+        future = client.call_async(request)
+        self.spin_until(future.done, timeout, f"response of {client.srv_name}")
+        return future.result()
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture
+def ros(ros_env: dict[str, str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Any]:
+    """(start(params) -> Proc, Client) on the test's own domain; everything is stopped afterwards."""
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # for the in-process participant
+    procs: list[Proc] = []
+
+    def start(params: dict[str, Any]) -> Proc:
+        proc = Proc(params, ros_env, tmp_path / f"sim{len(procs)}.log")
+        procs.append(proc)
+        return proc
+
+    client = Client(int(ros_env["ROS_DOMAIN_ID"]), f"sim_test_{os.getpid()}")
+    try:
+        yield start, client
+    finally:
+        client.close()
+        for proc in procs:
+            proc.stop()
+
+
+def _latest_obs(client: Client) -> tuple[int, Image, Odometry, StepInfo]:
+    """Newest depth image and the odometry and step_info with its stamp."""
+    img = client.got["depth/image"][-1]
+    key = stamp_ns(img.header.stamp)
+    odom = next(m for m in reversed(client.got["odom"]) if stamp_ns(m.header.stamp) == key)
+    info = next(m for m in reversed(client.got["step_info"]) if stamp_ns(m.header.stamp) == key)
+    return key, img, odom, info
+
+
+def _has_obs(client: Client, key: int | None = None) -> Callable[[], bool]:
+    def ready() -> bool:
+        imgs = client.got["depth/image"]
+        if not imgs:
+            return False
+        k = stamp_ns(imgs[-1].header.stamp) if key is None else key
+        if key is not None and not any(stamp_ns(m.header.stamp) == key for m in imgs):
+            return False
+        return any(stamp_ns(m.header.stamp) == k for m in client.got["odom"]) and any(
+            stamp_ns(m.header.stamp) == k for m in client.got["step_info"])
+    return ready
+
+
+def _twist(key: int, v: float, w: float) -> TwistStamped:
+    msg = TwistStamped()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(key, NS)
+    msg.twist.linear.x, msg.twist.angular.z = v, w
+    return msg
+
+
+def test_lockstep_steps_once_per_answer_resets_and_survives_bad_commands(ros) -> None:
+    start, client = ros
+    period = 0.2
+    sim = start({"mode": "lockstep", "world": "env1", "seed": 7, "image_width": 40, "image_height": 24,
+                 "control_period": period, "republish_timeout": 0.6, "max_steps": 50})
+    for topic, msg_type in (("depth/image", Image), ("odom", Odometry), ("step_info", StepInfo),
+                            ("depth/camera_info", CameraInfo), ("/clock", Clock)):
+        client.record(msg_type, topic, reliable(50) if topic != "/clock" else 10)
+    goals = client.record(PoseStamped, "goal", reliable(1, latched=True))
+    cmd = client.node.create_publisher(TwistStamped, "cmd_vel", reliable(10))
+    reset = client.node.create_client(Reset, "reset")
+
+    client.spin_until(_has_obs(client), 40, "the first observation (depth, odom, step_info)")
+    client.spin_until(lambda: goals and client.got["depth/camera_info"], 10, "goal and camera_info")
+    key0, img, odom, info = _latest_obs(client)
+    # depth image: 32FC1 metres, camera_optical, bytes of a float32 array
+    assert (img.encoding, img.width, img.height, img.step, img.header.frame_id) == ("32FC1", 40, 24, 160,
+                                                                                    "camera_optical")
+    depth = np.frombuffer(bytes(img.data), dtype=np.float32).reshape(24, 40)
+    assert np.isfinite(depth).all() and depth.min() > 0.0 and depth.max() <= 20.0 + 1e-5
+    assert (odom.header.frame_id, odom.child_frame_id) == ("odom", "base_link")
+    assert abs(odom.pose.pose.position.z - 1.5) < 2.0 and abs(odom.pose.pose.position.x) < 5.0
+    assert (info.step, info.episode_id, info.outcome) == (0, 0, StepInfo.OUTCOME_RUNNING)
+    assert not (info.terminated or info.truncated) and info.reward == 0.0
+    assert info.distance_to_goal > 10.0
+    k = client.got["depth/camera_info"][-1].k
+    assert k[0] == pytest.approx(20.0 / math.tan(math.radians(45.0))) and k[2] == pytest.approx(20.0)
+    assert goals[-1].header.frame_id == "odom" and goals[-1].pose.position.x > 10.0
+
+    # an answer with another stamp and a NaN answer are not steps; the observation is republished
+    n_before = len(client.got["depth/image"])
+    cmd.publish(_twist(key0 + 1, 1.0, 0.0))
+    cmd.publish(_twist(key0, math.nan, 0.0))
+    cmd.publish(_twist(key0, 1.0, math.inf))
+    client.spin_for(1.0)
+    assert sim.alive(), sim.output()
+    assert all(m.step == 0 for m in client.got["step_info"]), "a mismatched or NaN command made a step"
+    assert len(client.got["depth/image"]) > n_before, "no republish of the unanswered observation"
+    assert {stamp_ns(m.header.stamp) for m in client.got["depth/image"]} == {key0}
+
+    # each answer advances exactly one control period; the duplicate answer is ignored
+    key, x_prev = key0, odom.pose.pose.position.x
+    for step in range(1, 5):
+        cmd.publish(_twist(key, 1.5, 0.0))
+        cmd.publish(_twist(key, 1.5, 0.0))
+        client.spin_until(_has_obs(client, key + round(period * NS)), 10, f"observation of step {step}")
+        key, img, odom, info = _latest_obs(client)
+        assert info.step == step and info.episode_id == 0
+        assert key == key0 + step * round(period * NS)
+        assert info.reward != 0.0
+        assert odom.pose.pose.position.x > x_prev and odom.twist.twist.linear.x > 0.0
+        x_prev = odom.pose.pose.position.x
+    client.spin_for(0.3)
+    assert max(m.step for m in client.got["step_info"]) == 4, "a duplicate answer made an extra step"
+    clocks = [stamp_ns(m.clock) for m in client.got["/clock"]]
+    assert clocks[-1] == key and clocks == sorted(clocks)
+
+    # reset: an unknown world is rejected and the node keeps going; a valid one starts episode 1
+    bad = client.call(reset, Reset.Request(world="no_such_world", obstacle_order="", seed=-1))
+    assert not bad.accepted and "no_such_world" in bad.message and bad.episode_id == 0
+    assert sim.alive(), sim.output()
+    good = client.call(reset, Reset.Request(world="env2", obstacle_order="", seed=3))
+    assert good.accepted and good.episode_id == 1, good.message
+    client.spin_until(lambda: client.got["step_info"][-1].episode_id == 1, 10, "step 0 of episode 1")
+    client.spin_until(_has_obs(client), 10, "observation of episode 1")
+    key1, _, _, info = _latest_obs(client)
+    assert info.step == 0 and info.reward == 0.0 and key1 > key
+    client.spin_until(lambda: len(goals) >= 2, 10, "the new goal")
+    cmd.publish(_twist(key1, 1.0, 0.2))
+    client.spin_until(lambda: client.got["step_info"][-1].step == 1, 10, "step 1 of episode 1")
+    assert sim.alive(), sim.output()
+
+
+def test_realtime_holds_commands_hovers_after_timeout_and_auto_resets(ros) -> None:
+    start, client = ros
+    steps = 80
+    start({"mode": "realtime", "cmd_vel_stamped": False, "control_period": 0.05, "command_timeout": 0.5,
+           "max_steps": steps, "auto_reset": True, "seed": 1, "image_width": 16, "image_height": 16})
+    infos = client.record(StepInfo, "step_info", reliable(50))
+    odoms = client.record(Odometry, "odom", reliable(50))
+    images = client.record(Image, "depth/image", reliable(10))
+    cmd = client.node.create_publisher(Twist, "cmd_vel", reliable(10))
+    reset = client.node.create_client(Reset, "reset")
+    client.spin_until(lambda: len(infos) >= 3 and images, 40, "realtime steps")
+    # a fresh episode gives a known timeline (the steps run from start-up on, discovery takes a while)
+    resp = client.call(reset, Reset.Request(world="", obstacle_order="", seed=2))  # no gust in 80 steps
+    assert resp.accepted, resp.message
+    episode = resp.episode_id
+    client.spin_until(lambda: any(m.episode_id == episode for m in infos), 5, "the new episode")
+    t_start = min(stamp_ns(m.header.stamp) for m in infos if m.episode_id == episode)
+
+    def x() -> float:
+        return [m for m in odoms if stamp_ns(m.header.stamp) >= t_start][-1].pose.pose.position.x
+
+    # no command: the steps go on and the drone hovers in place
+    client.spin_for(0.2)
+    x0 = x()
+    client.spin_for(0.4)
+    assert len({m.step for m in infos if m.episode_id == episode}) > 5
+    assert abs(x() - x0) < 0.05, "drone moved without a command"
+    # one command is held for command_timeout
+    fly = Twist()
+    fly.linear.x = 2.0
+    cmd.publish(fly)
+    x1 = x()
+    client.spin_for(0.4)
+    assert odoms[-1].twist.twist.linear.x > 1.5, "the command was not applied or not held"
+    assert x() > x1 + 0.3, "the held command did not keep the drone flying"
+    # then it times out: zero velocity
+    client.spin_until(lambda: abs(odoms[-1].twist.twist.linear.x) < 0.05, 5, "hover after command_timeout")
+    assert all(m.episode_id == episode for m in infos if stamp_ns(m.header.stamp) >= t_start)
+    # the episode ends on max_steps and the next one starts by itself
+    client.spin_until(lambda: any(m.episode_id > episode for m in infos), 15, "the automatic reset")
+    ended = [m for m in infos if m.episode_id == episode and m.truncated]
+    assert ended, [(m.episode_id, m.step, m.outcome) for m in infos][-5:]
+    assert ended and ended[0].step == steps and ended[0].outcome == StepInfo.OUTCOME_MAX_STEPS
+
+
+@pytest.mark.parametrize(("params", "needle"), [
+    ({"mode": "fast"}, "mode must be one of"),
+    ({"world": "atlantis"}, "atlantis"),
+    ({"image_width": 2}, "image_width"),
+])
+def test_bad_parameters_fail_clearly(ros_env: dict[str, str], params: dict[str, Any], needle: str) -> None:
+    args = [*_command(), "--ros-args"] + [a for k, v in params.items() for a in ("-p", f"{k}:={v}")]
+    out = subprocess.run(args, env=ros_env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert needle in out.stdout + out.stderr
