@@ -327,13 +327,29 @@ def options_from_args(args: argparse.Namespace) -> StackOptions:
     return opts
 
 
+# Simulator parameters that mirror uav_sim EnvConfig fields of the learner config's ``env`` section.
+SIM_ENV_KEYS = ("image_width", "image_height", "hfov_deg", "max_range", "renderer", "control_period",
+                "max_steps")
+
+
+def sim_parameters_from_train_config(path: str) -> dict[str, Any]:
+    """The simulator parameters a learner config fixes (its ``env`` section), so that the simulator
+    renders what the learner was configured for, as ``dacsac train`` would."""
+    from dacsac_trainer.config import load_config  # deferred: pulls in torch
+
+    env = load_config(path or None).env or {}
+    return {k: env[k] for k in SIM_ENV_KEYS if k in env}
+
+
 def build_specs(opts: StackOptions) -> list[ProcessSpec]:
     """The processes of one training run: N simulators, N policy nodes, one trainer."""
     params_files = [opts.config_path] if opts.config_path is not None else []
     out = opts.out_dir.resolve()
     specs: list[ProcessSpec] = []
+    from_learner = sim_parameters_from_train_config(opts.train_config)
     for k, ns in enumerate(opts.namespaces):
-        sim_params = {"world": opts.world, "seed": int(opts.seed) + 1000 * k, **opts.sim_parameters}
+        sim_params = {"world": opts.world, "seed": int(opts.seed) + 1000 * k, **from_learner,
+                      **opts.sim_parameters}
         specs.append(ProcessSpec(f"sim{k}", "uav_sim", "sim_node", namespace=ns, params_files=params_files,
                                  parameters=sim_params))
         specs.append(ProcessSpec(f"policy{k}", "dacsac_policy", "policy_node", namespace=ns,

@@ -1,0 +1,1 @@
+"""Launch and parameter files of dacsac (see launch/ and config/); no Python API."""

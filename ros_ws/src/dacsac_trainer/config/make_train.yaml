@@ -1,0 +1,40 @@
+# `make train` / `dacsac ros-train --config <this file>`: train DAC-SAC over the ROS 2 nodes.
+#
+# One file for the launcher and for every node: it is a ROS 2 parameter file (each node reads its own
+# section, the `/**/` wildcard matches it in any namespace) plus the launcher's `/dacsac_stack` section,
+# which no node reads. `ros2 launch dacsac_bringup train.launch.py` (apt / Docker ROS) reads it too.
+# Command-line options of `dacsac ros-train` (--episodes, --world, --num-sims, --out, ...) override it.
+/dacsac_stack:
+  ros__parameters:
+    world: env1
+    episodes: 200             # budget: see docs/ros.md for the measured wall time on 2 cores
+    num_sims: 1
+    out_dir: runs/make-train
+    seed: 0
+    train_config: ""          # learner YAML (TrainConfig); "" = dacsac_trainer/config/default.yaml
+    eval_rounds: 50           # deterministic Env1 evaluation of the final checkpoint (in-process)
+    eval_world: env1
+
+/**/sim_node:
+  ros__parameters:
+    mode: lockstep
+    renderer: analytic
+    image_width: 32           # the network input side: no resampling between sim and learner
+    image_height: 32
+    max_range: 20.0
+    control_period: 0.25
+    max_steps: 400
+    republish_timeout: 2.0    # lockstep: resend an unanswered observation after this (s, wall clock)
+
+/**/policy_node:
+  ros__parameters:
+    mode: lockstep
+    deterministic: false      # training: sample actions (exploration); flight uses the mean
+
+/**/trainer_node:
+  ros__parameters:
+    checkpoint_every: 25
+    torch_threads: 2          # the simulator and the policy wait while the trainer learns
+    save_buffers: true
+    wait_for_policy_s: 20.0
+    episode_flush_s: 5.0
