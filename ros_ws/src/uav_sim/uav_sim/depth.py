@@ -131,28 +131,32 @@ class AnalyticDepthCamera:
         cam = camera_positions(cfg, pos, yaw)
         x0, y0, z0 = cam[:, 0:1], cam[:, 1:2], cam[:, 2:3]
         c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
-        # horizontal ray direction per column: forward + a * right, right = (sin, -cos)
+        # horizontal ray direction per column: forward + a * right, right = (sin, -cos); the ray
+        # parameter t along (dx, dy, b) is the z-depth because the forward component is 1
         dx = c + self._a[None, :] * s
         dy = s - self._a[None, :] * c
         dx = np.where(np.abs(dx) < _EPS, _EPS, dx)
         dy = np.where(np.abs(dy) < _EPS, _EPS, dy)
         length, width, height = self._dims
         half = width / 2.0
-        with np.errstate(divide="ignore", invalid="ignore"):
+        max_r = cfg.max_range
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             t_col = np.minimum(
                 np.where(dy > 0, (half - y0) / dy, (-half - y0) / dy),
                 np.where(dx > 0, (length - x0) / dx, (0.0 - x0) / dx),
             )
             if len(self._cyl_full):
-                t_col = np.minimum(t_col, _cylinder_side(self._cyl_full, x0, y0, dx, dy)[0].min(axis=1))
+                t_col = np.minimum(t_col, _cylinders_min(self._cyl_full, x0, y0, dx, dy))
             if len(self._box_full):
                 t_col = np.minimum(t_col, _box_slab(self._box_full, x0, y0, dx, dy)[0].min(axis=1))
             b = self._b[None, :]
             t_row = np.where(b > 0, (height - z0) / b, np.where(b < 0, -z0 / b, np.inf))
-        depth = np.minimum(t_col[:, None, :], t_row[:, :, None])
+        col32 = np.minimum(t_col, max_r).astype(np.float32)
+        row32 = np.minimum(t_row, max_r).astype(np.float32)
+        out = np.empty((len(yaw), cfg.height, cfg.width), dtype=np.float32)
+        np.minimum(col32[:, None, :], row32[:, :, None], out=out)
         if len(self._cyl_part) or len(self._box_part):
-            depth = np.minimum(depth, self._partial(x0, y0, z0, dx, dy))
-        out = np.minimum(depth, cfg.max_range).astype(np.float32)
+            np.minimum(out, self._partial(x0, y0, z0, dx, dy).astype(np.float32), out=out)
         return out
 
     def _partial(self, x0, y0, z0, dx, dy) -> NDArray[np.float64]:
@@ -182,6 +186,33 @@ class AnalyticDepthCamera:
                 hit = (t_enter <= t_exit) & (t_enter > 0)
                 best = np.minimum(best, np.where(hit, t_enter, np.inf))
         return best
+
+
+def _cylinders_min(cyl, x0, y0, dx, dy) -> NDArray[np.float64]:
+    """(B, W) nearest hit parameter of column rays over full-height cylinders (+inf if none).
+
+    float32 with the perpendicular distance from a cross product, so nothing cancels catastrophically.
+    """
+    norm = np.hypot(dx, dy)
+    ux = (dx / norm).astype(np.float32)[:, None, :]
+    uy = (dy / norm).astype(np.float32)[:, None, :]
+    inv = (1.0 / norm).astype(np.float32)
+    ox = (x0 - cyl[None, :, 0]).astype(np.float32)[:, :, None]  # (B, K, 1) camera minus axis
+    oy = (y0 - cyl[None, :, 1]).astype(np.float32)[:, :, None]
+    r2 = (cyl[:, 2] ** 2).astype(np.float32)[None, :, None]
+    cross = ox * uy
+    cross -= oy * ux
+    proj = ox * ux
+    proj += oy * uy
+    np.negative(proj, out=proj)  # distance along the ray to the closest approach
+    h = np.square(cross, out=cross)
+    np.subtract(r2, h, out=h)
+    miss = (h < 0) | (proj <= 0)
+    np.maximum(h, 0, out=h)
+    np.sqrt(h, out=h)
+    np.subtract(proj, h, out=proj)
+    proj[miss] = np.inf
+    return proj.min(axis=1).astype(np.float64) * inv
 
 
 def _cylinder_side(cyl, x0, y0, dx, dy):

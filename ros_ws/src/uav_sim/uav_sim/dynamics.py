@@ -108,31 +108,38 @@ def integrate(
     dt = control_period / n_sub
     a_v = 1.0 - np.exp(-dt / cfg.speed_tau)
     a_w = 1.0 - np.exp(-dt / cfg.yaw_rate_tau)
-    start_gust = active & (noise[:, 2] > 0.5)
-    s.gust_vz = np.where(start_gust, noise[:, 3], s.gust_vz)
-    s.gust_left = np.where(start_gust, cfg.gust_duration, s.gust_left)
-    v_target = v_cmd + noise[:, 0]
-    w_target = w_cmd + noise[:, 1]
+    dv_max, dw_max, climb = cfg.max_accel * dt, cfg.max_yaw_accel * dt, cfg.max_climb_rate
     out = np.empty((len(s.yaw), n_sub, 4))
+    out[:, :, :3] = s.pos[:, None, :]
+    out[:, :, 3] = s.yaw[:, None]
+    idx = np.flatnonzero(active)
+    if len(idx) == 0:
+        return out
+    nz = noise[idx]
+    start_gust = nz[:, 2] > 0.5
+    gust_vz = np.where(start_gust, nz[:, 3], s.gust_vz[idx])
+    gust_left = np.where(start_gust, cfg.gust_duration, s.gust_left[idx])
+    v_target = v_cmd[idx] + nz[:, 0]
+    w_target = w_cmd[idx] + nz[:, 1]
+    x, y, z = s.pos[idx, 0], s.pos[idx, 1], s.pos[idx, 2]
+    yaw, v, w, z_ref = s.yaw[idx], s.v[idx], s.w[idx], s.z_ref[idx]
+    vz = s.vz[idx]
     for k in range(n_sub):
-        dv = np.clip((v_target - s.v) * a_v, -cfg.max_accel * dt, cfg.max_accel * dt)
-        dw = np.clip((w_target - s.w) * a_w, -cfg.max_yaw_accel * dt, cfg.max_yaw_accel * dt)
-        v = np.where(active, np.maximum(s.v + dv, 0.0), s.v)
-        w = np.where(active, s.w + dw, s.w)
-        yaw = s.yaw + 0.5 * (s.w + w) * dt
-        v_mid = 0.5 * (s.v + v)
-        yaw_mid = 0.5 * (s.yaw + yaw)
-        gust = np.where(s.gust_left > 0.0, s.gust_vz, 0.0)
-        vz = (
-            np.clip(cfg.altitude_gain * (s.z_ref - s.pos[:, 2]), -cfg.max_climb_rate, cfg.max_climb_rate)
-            + gust
-        )
-        vz = np.where(active, vz, 0.0)
-        step = np.stack([v_mid * np.cos(yaw_mid) * dt, v_mid * np.sin(yaw_mid) * dt, vz * dt], axis=1)
-        s.pos = np.where(active[:, None], s.pos + step, s.pos)
-        s.yaw = np.where(active, (yaw + np.pi) % (2.0 * np.pi) - np.pi, s.yaw)
-        s.v, s.w, s.vz = v, w, vz
-        s.gust_left = np.where(active, np.maximum(s.gust_left - dt, 0.0), s.gust_left)
-        out[:, k, :3] = s.pos
-        out[:, k, 3] = s.yaw
+        v_new = np.maximum(v + np.minimum(np.maximum((v_target - v) * a_v, -dv_max), dv_max), 0.0)
+        w_new = w + np.minimum(np.maximum((w_target - w) * a_w, -dw_max), dw_max)
+        yaw_new = yaw + 0.5 * (w + w_new) * dt
+        v_mid = 0.5 * (v + v_new)
+        yaw_mid = 0.5 * (yaw + yaw_new)
+        vz = np.minimum(np.maximum(cfg.altitude_gain * (z_ref - z), -climb), climb)
+        vz = vz + np.where(gust_left > 0.0, gust_vz, 0.0)
+        x = x + v_mid * np.cos(yaw_mid) * dt
+        y = y + v_mid * np.sin(yaw_mid) * dt
+        z = z + vz * dt
+        yaw = (yaw_new + np.pi) % (2.0 * np.pi) - np.pi
+        v, w = v_new, w_new
+        gust_left = np.maximum(gust_left - dt, 0.0)
+        out[idx, k, 0], out[idx, k, 1], out[idx, k, 2], out[idx, k, 3] = x, y, z, yaw
+    s.pos[idx, 0], s.pos[idx, 1], s.pos[idx, 2] = x, y, z
+    s.yaw[idx], s.v[idx], s.w[idx], s.vz[idx] = yaw, v, w, vz
+    s.gust_vz[idx], s.gust_left[idx] = gust_vz, gust_left
     return out
