@@ -175,3 +175,37 @@ def test_reset_can_switch_worlds():
     assert env.world.name == "env2" and env.world.obstacle_order == "53412"
     env.reset(options={"obstacle_order": "12345"})
     assert [w.id for w in env.world.walls] == [1, 2, 3, 4, 5]
+
+
+def test_import_is_light():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = "import sys, uav_sim; print('pybullet' in sys.modules, 'torch' in sys.modules)"
+    pkg = str(Path(uav_sim.__file__).resolve().parents[1])
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=pkg, check=True)
+    assert out.stdout.split() == ["False", "False"]
+
+
+def test_pybullet_renderer_env_matches_analytic():
+    cfg_p = EnvConfig(renderer="pybullet", collision="pybullet")
+    env_p, env_a = CorridorEnv("env3", seed=2, config=cfg_p), CorridorEnv("env3", seed=2)
+    op, _ = env_p.reset()
+    oa, _ = env_a.reset()
+    for _ in range(6):
+        op, *_ = env_p.step(np.array([1.5, 0.3]))
+        oa, *_ = env_a.step(np.array([1.5, 0.3]))
+    err = np.abs(op["depth"] - oa["depth"])
+    assert np.median(err) < 0.005 and (err < 0.05).mean() > 0.97
+    np.testing.assert_array_equal(op["state"], oa["state"])
+    env_p.close()
+
+
+def test_episode_trajectory_for_topview():
+    env = CorridorEnv("env1", seed=0)
+    env.reset()
+    for _ in range(5):
+        env.step(np.array([1.0, 0.0]))
+    tr = env.trajectory
+    assert tr.shape == (6, 2) and tr[-1, 0] > tr[0, 0]

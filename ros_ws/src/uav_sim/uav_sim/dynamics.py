@@ -22,7 +22,15 @@ from numpy.typing import NDArray
 
 @dataclass(frozen=True)
 class DynamicsConfig:
-    """Drone model parameters (SI units; angles in rad)."""
+    """Drone model parameters (SI units; angles in rad).
+
+    substeps per control period; speed_tau / yaw_rate_tau: first-order time constants (s); max_accel
+    (m/s^2) and max_yaw_accel (rad/s^2) limit the change per substep; altitude_gain (1/s) and
+    max_climb_rate (m/s) form the altitude hold. Noise (seeded): Gaussian speed_noise_std (m/s) and
+    yaw_rate_noise_std (rad/s) on the commands each step; a vertical gust starts with probability
+    gust_probability per step, speed ~ N(0, gust_speed_std) m/s, lasting gust_duration s. With the
+    defaults about 1-2 % of 150-step episodes end in a height overrun.
+    """
 
     substeps: int = 5
     speed_tau: float = 0.15
@@ -33,7 +41,7 @@ class DynamicsConfig:
     max_climb_rate: float = 1.0
     speed_noise_std: float = 0.05
     yaw_rate_noise_std: float = 0.02
-    gust_probability: float = 0.002
+    gust_probability: float = 0.0005
     gust_speed_std: float = 1.5
     gust_duration: float = 1.5
 
