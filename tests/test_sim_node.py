@@ -136,6 +136,7 @@ def ros(ros_env: dict[str, str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
         client.close()
         for proc in procs:
             proc.stop()
+            print(f"--- {proc.log.name} ---\n{proc.log.read_text()[-3000:]}")  # shown when the test fails
 
 
 def _latest_obs(client: Client) -> tuple[int, Image, Odometry, StepInfo]:

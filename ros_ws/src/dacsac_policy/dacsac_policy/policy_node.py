@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+import traceback
 from collections import OrderedDict
 from typing import Any
 
@@ -51,6 +52,7 @@ from rcl_interfaces.msg import (
 )
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 from sensor_msgs.msg import Image
@@ -198,7 +200,10 @@ class PolicyNode(Node):
         now = time.monotonic()
         if now - self._last_warn.get(key, -math.inf) >= float(self.p["warn_period"]):
             self._last_warn[key] = now
-            (self.get_logger().error if error else self.get_logger().warning)(text)
+            if error:  # one call site per severity: rclpy refuses to change it between calls
+                self.get_logger().error(text)
+            else:
+                self.get_logger().warning(text)
 
     def _max_range(self) -> float:
         if self.p["max_range_m"] > 0.0:
@@ -224,9 +229,10 @@ class PolicyNode(Node):
     # callbacks --------------------------------------------------------------------------------
     def _on_estop(self, msg: Bool) -> None:
         engaged = bool(msg.data)
-        if engaged != self._estop:
-            (self.get_logger().warning if engaged else self.get_logger().info)(
-                f"emergency stop {'ENGAGED: zero velocity' if engaged else 'released'}")
+        if engaged and not self._estop:
+            self.get_logger().warning("emergency stop ENGAGED: zero velocity")
+        elif self._estop and not engaged:
+            self.get_logger().info("emergency stop released")
         self._estop = engaged
         if engaged:
             self._publish_zero(self.get_clock().now().to_msg())
@@ -391,22 +397,25 @@ class PolicyNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args)
-    node = None
-    code = 0
+    logger = get_logger("policy_node")
     try:
         node = PolicyNode()
-        rclpy.spin(node)
     except (ValueError, ParameterException) as exc:
-        rclpy.logging.get_logger("policy_node").fatal(f"invalid parameter: {exc}")
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        logger.fatal(f"invalid parameter: {exc}")
+        rclpy.try_shutdown()
+        return 2
+    try:
+        while rclpy.ok():
+            try:
+                rclpy.spin(node)
+            except (KeyboardInterrupt, ExternalShutdownException):
+                break
+            except Exception:  # a callback failed: log it and keep serving, never die on a message
+                logger.error("callback raised; continuing:\n" + traceback.format_exc())
     finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return code
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
 
 
 if __name__ == "__main__":

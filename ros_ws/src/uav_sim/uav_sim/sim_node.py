@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+import traceback
 from typing import Any
 
 import numpy as np
@@ -51,6 +52,7 @@ from rcl_interfaces.msg import (
 )
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -342,23 +344,26 @@ class SimNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args)
-    node = None
-    code = 0
+    logger = get_logger("sim_node")
     try:
         node = SimNode()
-        rclpy.spin(node)
     except (ValueError, ParameterException) as exc:
-        rclpy.logging.get_logger("sim_node").fatal(f"invalid parameter: {exc}")
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        logger.fatal(f"invalid parameter: {exc}")
+        rclpy.try_shutdown()
+        return 2
+    try:
+        while rclpy.ok():
+            try:
+                rclpy.spin(node)
+            except (KeyboardInterrupt, ExternalShutdownException):
+                break
+            except Exception:  # a callback failed: log it and keep serving, never die on a message
+                logger.error("callback raised; continuing:\n" + traceback.format_exc())
     finally:
-        if node is not None:
-            node.env.close()
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return code
+        node.env.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
 
 
 if __name__ == "__main__":

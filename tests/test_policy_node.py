@@ -1,0 +1,367 @@
+"""policy_node as a real process: answers by stamp, weight pushes, bad input, safety zeros, diagnostics.
+
+The test process is the other ROS participant (its own rclpy context on the test's ROS_DOMAIN_ID,
+localhost discovery). Weights are tiny actors made here with dacsac_policy.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+torch = pytest.importorskip("torch")
+from dacsac_interfaces.msg import PolicyWeights  # noqa: E402
+from dacsac_policy.networks import ActorConfig, EncoderConfig  # noqa: E402
+from dacsac_policy.policy import Policy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy  # noqa: E402
+from sensor_msgs.msg import Image  # noqa: E402
+from std_msgs.msg import Bool  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+EXE = REPO_ROOT / "ros_ws" / "install" / "dacsac_policy" / "lib" / "dacsac_policy" / "policy_node"
+NS = 1_000_000_000
+CONFIG = ActorConfig(encoder=EncoderConfig(input_size=16, channels=(4, 4, 4, 4), feature_dim=8),
+                     hidden_dim=16)
+
+
+def _command() -> list[str]:
+    """What `ros2 run dacsac_policy policy_node` runs (the colcon-installed script), else the module."""
+    return [str(EXE)] if EXE.is_file() else [sys.executable, "-m", "dacsac_policy.policy_node"]
+
+
+def reliable(depth: int, latched: bool = False) -> QoSProfile:
+    durability = QoSDurabilityPolicy.TRANSIENT_LOCAL if latched else QoSDurabilityPolicy.VOLATILE
+    return QoSProfile(depth=depth, reliability=QoSReliabilityPolicy.RELIABLE, durability=durability)
+
+
+def stamp_ns(stamp: Any) -> int:
+    return int(stamp.sec) * NS + int(stamp.nanosec)
+
+
+def payload(seed: int, version: int) -> bytes:
+    """A tiny actor with seeded random weights (biased so its speed output differs between seeds)."""
+    torch.manual_seed(seed)
+    policy = Policy(CONFIG, version=version)
+    with torch.no_grad():
+        for p in policy.actor.parameters():
+            p.mul_(3.0)
+    return policy.to_weights()
+
+
+class Proc:
+    def __init__(self, params: dict[str, Any], env: dict[str, str], log: Path) -> None:
+        args = [*_command(), "--ros-args"]
+        for k, v in params.items():
+            args += ["-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"]
+        self.log = log
+        self._out = open(log, "w")  # noqa: SIM115
+        self.proc = subprocess.Popen(args, env=env, stdout=self._out, stderr=subprocess.STDOUT, text=True)
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def output(self) -> str:
+        self._out.flush()
+        return self.log.read_text()[-4000:]
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=10)
+        self._out.close()
+
+
+class Client:
+    """The test's participant: sim side (depth, odom, goal), trainer side (weights); records cmd_vel."""
+
+    def __init__(self, domain_id: int, name: str) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.cmds: list[Any] = []
+        self.diags: list[DiagnosticArray] = []
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diags.append, 10)
+        self.depth_pub = self.node.create_publisher(Image, "depth/image", reliable(10))
+        self.odom_pub = self.node.create_publisher(Odometry, "odom", reliable(10))
+        self.goal_pub = self.node.create_publisher(PoseStamped, "goal", reliable(1, latched=True))
+        latched = reliable(1, latched=True)
+        self.weights_pub = self.node.create_publisher(PolicyWeights, "policy/weights", latched)
+        self.estop_pub = self.node.create_publisher(Bool, "emergency_stop", reliable(1, latched=True))
+        self.key = 10 * NS
+        self._listening = False
+
+    def listen(self, stamped: bool) -> None:
+        """Subscribe cmd_vel once, as TwistStamped or Twist (one participant cannot hold both types)."""
+        if not self._listening:
+            self.node.create_subscription(TwistStamped if stamped else Twist, "cmd_vel", self.cmds.append,
+                                          reliable(50))
+            self._listening = True
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str = "") -> None:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def spin_for(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def answers(self, key: int) -> list[TwistStamped]:
+        return [m for m in self.cmds if stamp_ns(m.header.stamp) == key]
+
+    def next_key(self) -> int:
+        self.key += NS // 4
+        return self.key
+
+    def publish_goal(self, x: float, y: float) -> None:
+        msg = PoseStamped()
+        msg.header.frame_id = "odom"
+        msg.pose.position.x, msg.pose.position.y = x, y
+        msg.pose.orientation.w = 1.0
+        self.goal_pub.publish(msg)
+
+    def publish_weights(self, data: bytes, version: int, fmt: str = "safetensors/v1") -> None:
+        self.weights_pub.publish(PolicyWeights(version=version, format=fmt, payload=data))
+
+    def publish_odom(self, key: int, x: float = 2.0, y: float = 0.0, yaw: float = 0.0) -> None:
+        msg = Odometry()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(key, NS)
+        msg.header.frame_id, msg.child_frame_id = "odom", "base_link"
+        msg.pose.pose.position.x, msg.pose.pose.position.y, msg.pose.pose.position.z = x, y, 1.5
+        msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+        self.odom_pub.publish(msg)
+
+    def publish_depth(self, key: int, image: np.ndarray | None = None, **fields: Any) -> None:
+        """32FC1 from `image` (default: a 48x64 corridor-like picture); `fields` override the message."""
+        if image is None:
+            image = np.linspace(1.0, 8.0, 64, dtype=np.float32)[None].repeat(48, axis=0)
+        msg = Image()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(key, NS)
+        msg.header.frame_id = "camera_optical"
+        msg.height, msg.width = image.shape
+        msg.encoding = "32FC1" if image.dtype == np.float32 else "16UC1"
+        msg.step = image.shape[1] * image.dtype.itemsize
+        msg.data = image.tobytes()
+        for k, v in fields.items():
+            setattr(msg, k, v)
+        self.depth_pub.publish(msg)
+
+    def ask(self, key: int | None = None, timeout: float = 10.0, what: str = "", **depth: Any
+            ) -> TwistStamped:
+        """Publish depth then odometry of one stamp; wait for the cmd_vel with that stamp."""
+        key = self.next_key() if key is None else key
+        self.publish_depth(key, **depth)
+        self.publish_odom(key)
+        self.spin_until(lambda: self.answers(key), timeout, what or f"cmd_vel stamped {key}")
+        return self.answers(key)[0]
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture
+def ros(ros_env: dict[str, str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Any]:
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # for the in-process participant
+    procs: list[Proc] = []
+    client = Client(int(ros_env["ROS_DOMAIN_ID"]), f"policy_test_{os.getpid()}")
+
+    def start(params: dict[str, Any]) -> Proc:
+        client.listen(bool(params.get("cmd_vel_stamped", True)))
+        proc = Proc(params, ros_env, tmp_path / f"policy{len(procs)}.log")
+        procs.append(proc)
+        return proc
+
+    try:
+        yield start, client
+    finally:
+        client.close()
+        for proc in procs:
+            proc.stop()
+            print(f"--- {proc.log.name} ---\n{proc.log.read_text()[-3000:]}")  # shown when the test fails
+
+
+def is_zero(msg: TwistStamped) -> bool:
+    t = msg.twist
+    return t.linear.x == 0.0 and t.angular.z == 0.0
+
+
+def diag_values(client: Client) -> dict[str, str]:
+    return {kv.key: kv.value for kv in client.diags[-1].status[0].values} if client.diags else {}
+
+
+def test_lockstep_answers_by_stamp_swaps_weights_and_survives_bad_input(ros) -> None:
+    start, client = ros
+    node = start({"mode": "lockstep", "deterministic": True, "max_speed": 1.8, "diagnostics_period": 0.2})
+    client.publish_goal(50.0, 0.0)
+    # discovery: the node answers as soon as it hears us; no weights yet -> zero velocity
+    first = None
+    deadline = time.monotonic() + 40
+    while first is None and time.monotonic() < deadline:
+        key = client.next_key()
+        client.publish_depth(key)
+        client.publish_odom(key)
+        client.spin_for(0.3)
+        first = next(iter(client.answers(key)), None)
+    assert first is not None, "policy_node never answered: " + node.output()
+    assert is_zero(first), "no weights loaded, yet a non-zero command"
+
+    # weights arrive: actions come from the network, with the observation's stamp
+    client.publish_weights(payload(seed=1, version=1), version=1)
+    client.spin_until(lambda: diag_values(client).get("weight_version") == "1", 15, "weight version 1")
+    a1 = client.ask()
+    assert not is_zero(a1) and 0.0 < a1.twist.linear.x <= 1.8
+    assert abs(a1.twist.angular.z) <= math.pi / 3 + 1e-6
+    assert client.ask().twist == a1.twist, "deterministic policy gave two answers to one observation"
+
+    # lockstep pairing: no answer before the odometry of the same stamp is there
+    key = client.next_key()
+    client.publish_depth(key)
+    client.publish_odom(key + 1)
+    client.spin_for(0.4)
+    assert not client.answers(key), "answered a depth image without its odometry"
+    client.publish_odom(key)
+    client.spin_until(lambda: client.answers(key), 5, "the answer once odometry arrives")
+    assert len(client.answers(key)) == 1
+
+    # a push changes the actions; garbage or stale payloads are dropped and the old actor stays
+    client.publish_weights(payload(seed=2, version=2), version=2)
+    client.spin_until(lambda: diag_values(client).get("weight_version") == "2", 15, "weight version 2")
+    a2 = client.ask()
+    assert a2.twist != a1.twist, "a weight push did not change the actions"
+    for data, fmt in ((b"\x00garbage" * 40, "safetensors/v1"), (payload(seed=3, version=1), "safetensors/v1"),
+                      (payload(seed=3, version=9), "pickle")):
+        client.publish_weights(data, version=3, fmt=fmt)
+        client.spin_for(0.3)
+        assert node.alive(), node.output()
+        assert client.ask().twist == a2.twist, f"a bad payload ({fmt}) replaced the weights"
+    client.spin_until(lambda: int(diag_values(client).get("weights_rejected", 0)) >= 3, 5, "3 rejections")
+
+    # bad images: zero velocity with the image's stamp, node alive
+    bad_images = {
+        "wrong step": {"step": 10},
+        "size mismatch": {"height": 50},
+        "unknown encoding": {"encoding": "rgb8"},
+        "empty data": {"data": b""},
+        "no pixels": {"data": b"", "height": 0, "width": 0, "step": 0},
+    }
+    for what, fields in bad_images.items():
+        key = client.next_key()
+        client.publish_depth(key, **fields)  # answered at once: there is nothing to pair
+        client.spin_until(lambda key=key: client.answers(key), 5, f"the answer to an image with {what}")
+        assert is_zero(client.answers(key)[0]), f"image with {what} gave a non-zero command"
+        assert node.alive(), node.output()
+    # 16UC1 millimetres at another resolution, with NaN-free zeros meaning no return, works
+    mm = (np.linspace(1000, 8000, 20)[None].repeat(15, axis=0)).astype(np.uint16)
+    mm[0, :5] = 0
+    assert not is_zero(client.ask(image=mm, what="the answer to a 20x15 16UC1 image"))
+    nan_img = np.full((48, 64), np.nan, dtype=np.float32)
+    assert not is_zero(client.ask(image=nan_img, what="the answer to an all-NaN image"))
+
+    # emergency stop: zero until released
+    client.estop_pub.publish(Bool(data=True))
+    client.spin_until(lambda: diag_values(client).get("emergency_stop") == "true", 5, "estop engaged")
+    assert is_zero(client.ask())
+    client.estop_pub.publish(Bool(data=False))
+    client.spin_until(lambda: diag_values(client).get("emergency_stop") == "false", 5, "estop released")
+    assert client.ask().twist == a2.twist
+    values = diag_values(client)
+    assert float(values["inference_latency_ms_mean"]) > 0.0 or values["inferences_in_period"] == "0"
+    assert node.alive(), node.output()
+
+
+def test_realtime_checkpoint_stale_depth_gives_zero(ros, tmp_path: Path) -> None:
+    start, client = ros
+    ckpt = tmp_path / "actor.safetensors"
+    ckpt.write_bytes(payload(seed=4, version=7))
+    node = start({"mode": "realtime", "checkpoint": str(ckpt), "depth_timeout": 0.4, "watchdog_period": 0.1,
+                  "diagnostics_period": 0.2, "deterministic": False, "seed": 3})
+    client.publish_goal(50.0, 0.0)
+
+    def now_key() -> int:
+        return time.time_ns()
+
+    # realtime: fresh depth (stamped now) with the newest odometry is answered at once
+    client.publish_odom(now_key())
+    answered = None
+    deadline = time.monotonic() + 40
+    while answered is None and time.monotonic() < deadline:
+        key = now_key()
+        client.publish_odom(key)
+        client.publish_depth(key)
+        client.spin_for(0.1)
+        answered = next((m for m in client.answers(key) if not is_zero(m)), None)
+    assert answered is not None, "no non-zero answer to fresh depth: " + node.output()
+    assert diag_values(client).get("weight_version") in (None, "7")
+    # stochastic: two answers to the same picture differ
+    k1, k2 = now_key(), now_key() + 1
+    client.publish_depth(k1)
+    client.publish_depth(k2)
+    client.spin_until(lambda: client.answers(k1) and client.answers(k2), 5, "two stochastic answers")
+    assert client.answers(k1)[0].twist != client.answers(k2)[0].twist
+    # an old image is answered with zero
+    old = now_key() - 5 * NS
+    client.publish_depth(old)
+    client.spin_until(lambda: client.answers(old), 5, "the answer to an old image")
+    assert is_zero(client.answers(old)[0])
+    # no depth at all for longer than depth_timeout: the watchdog publishes zero velocity
+    n = len(client.cmds)
+    client.spin_for(0.8)
+    late = client.cmds[n:]
+    assert late and all(is_zero(m) for m in late), "no zero velocity while depth is stale"
+    client.spin_until(lambda: diag_values(client).get("weight_version") == "7", 5, "diagnostics")
+    assert node.alive(), node.output()
+
+
+def test_plain_twist_output(ros, tmp_path: Path) -> None:
+    start, client = ros
+    ckpt = tmp_path / "actor.safetensors"
+    ckpt.write_bytes(payload(seed=5, version=1))
+    start({"checkpoint": str(ckpt), "cmd_vel_stamped": False})
+    twists = client.cmds
+    client.publish_goal(50.0, 0.0)
+    deadline = time.monotonic() + 40
+    while not any(t.linear.x > 0.0 for t in twists) and time.monotonic() < deadline:
+        key = client.next_key()
+        client.publish_depth(key)
+        client.publish_odom(key)
+        client.spin_for(0.3)
+    assert any(t.linear.x > 0.0 for t in twists), "no plain Twist answer"
+
+
+@pytest.mark.parametrize(("params", "needle"), [
+    ({"mode": "fast"}, "mode must be one of"),
+    ({"checkpoint": "/nonexistent/actor.pt"}, "does not exist"),
+    ({"max_speed": -1.0}, "max_speed"),
+])
+def test_bad_parameters_fail_clearly(ros_env: dict[str, str], params: dict[str, Any], needle: str) -> None:
+    args = [*_command(), "--ros-args"] + [a for k, v in params.items() for a in ("-p", f"{k}:={v}")]
+    out = subprocess.run(args, env=ros_env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert needle in out.stdout + out.stderr
