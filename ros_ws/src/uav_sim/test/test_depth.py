@@ -7,7 +7,7 @@ from uav_sim.geometry import clearance
 from uav_sim.scene import PyBulletDepthCamera, Scene
 from uav_sim.world import load_world, world_from_dict
 
-WORLDS = [("env1", None), ("env2", "12345"), ("env2", "45231"), ("env3", None)]
+WORLDS = [("env1", None), ("env2", "12345"), ("env2", "45231"), ("env3", None), ("random:3", None)]
 
 
 def random_poses(world, rng, n):
