@@ -184,3 +184,17 @@ class CorridorBatch:
             "speed": float(d.v[i]),
             "invalid_actions": int(self.invalid_actions[i]),
         }
+
+    def infos(self, idx: NDArray[np.int64]) -> dict[str, NDArray]:
+        """info() of the drones idx as arrays (outcome as an object array of strings)."""
+        d = self.drones
+        pos = d.pos[idx]
+        return {
+            "outcome": np.array([OUTCOMES[int(c)].value for c in self.code[idx]], dtype=object),
+            "distance_to_goal": np.linalg.norm(pos - self.goal[None], axis=1),
+            "step": self.steps[idx].copy(),
+            "position": pos.copy(),
+            "yaw": d.yaw[idx].copy(),
+            "speed": d.v[idx].copy(),
+            "invalid_actions": self.invalid_actions[idx].copy(),
+        }

@@ -74,7 +74,10 @@ class CorridorVectorEnv(gym.vector.VectorEnv):
         return self._observe(np.arange(self.num_envs)), self._infos(np.arange(self.num_envs))
 
     def step(self, actions):
-        cmds = np.stack([action_to_command(a, self.config) for a in self._split(actions)])
+        if self.config.action_mode == "discrete":
+            cmds = np.stack([action_to_command(a, self.config) for a in self._split(actions)])
+        else:
+            cmds = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 2)
         active = np.ones(self.num_envs, dtype=bool)
         res = self._core.step(cmds, self._rngs, active)
         all_idx = np.arange(self.num_envs)
@@ -133,9 +136,4 @@ class CorridorVectorEnv(gym.vector.VectorEnv):
             obs[idx] = new
 
     def _infos(self, idx: np.ndarray) -> dict[str, np.ndarray]:
-        rows = [self._core.info(int(i)) for i in idx]
-        out: dict[str, np.ndarray] = {}
-        for k in rows[0]:
-            vals = [r[k] for r in rows]
-            out[k] = np.array(vals, dtype=object) if k == "outcome" else np.array(vals)
-        return out
+        return self._core.infos(idx)
