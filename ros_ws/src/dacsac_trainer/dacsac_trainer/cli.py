@@ -18,7 +18,9 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("ros-train", "dacsac_trainer.stack", "train over the ROS 2 nodes (sim, policy, trainer processes)"),
 ]
 
-BENCH_COMMANDS: list[tuple[str, str, str]] = []
+BENCH_COMMANDS: list[tuple[str, str, str]] = [
+    ("sim", "uav_sim.bench", "depth frames/s of both backends and env steps/s, single and batched"),
+]
 
 
 def _add_module_command(
