@@ -209,3 +209,22 @@ def test_episode_trajectory_for_topview():
         env.step(np.array([1.0, 0.0]))
     tr = env.trajectory
     assert tr.shape == (6, 2) and tr[-1, 0] > tr[0, 0]
+
+
+def test_env_config_from_mappings():
+    cfg = EnvConfig.from_dict(
+        {
+            "max_steps": 300,
+            "reward": {"progress_weight": 0.5},
+            "depth_noise": {"std_m": 0.01},
+            "discrete_actions": [[1.0, 0.0], [0.5, 1.0], [0.5, -1.0]],
+        }
+    )
+    assert cfg.max_steps == 300 and cfg.reward.progress_weight == 0.5 and cfg.reward.collision == -30.0
+    assert cfg.depth_noise.std_m == 0.01 and cfg.discrete_table()[1] == (0.5, 1.0)
+    with pytest.raises(ValueError, match="max_step"):
+        EnvConfig.from_dict({"max_step": 3})
+    with pytest.raises(ValueError, match=r"EnvConfig\.reward"):
+        EnvConfig(reward={"arrival_bonus": 1.0})
+    with pytest.raises(ValueError, match="renderer"):
+        EnvConfig(renderer="opengl")

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
+from typing import Any
 
 from uav_sim.depth import CameraConfig, DepthNoise
 from uav_sim.dynamics import DynamicsConfig
@@ -51,6 +52,26 @@ class EnvConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
+        # nested sections may come as plain mappings (YAML / JSON configs)
+        for name, cls in (
+            ("dynamics", DynamicsConfig),
+            ("depth_noise", DepthNoise),
+            ("reward", RewardConfig),
+        ):
+            value = getattr(self, name)
+            if isinstance(value, dict):
+                object.__setattr__(self, name, _build(cls, value, f"EnvConfig.{name}"))
+            elif not isinstance(value, cls):
+                raise TypeError(
+                    f"EnvConfig.{name}: expected {cls.__name__} or a mapping, got {type(value).__name__}"
+                )
+        if self.discrete_actions is not None:
+            table = tuple((float(v), float(w)) for v, w in self.discrete_actions)
+            if len(table) != 3:
+                raise ValueError(
+                    "EnvConfig.discrete_actions: need three (v, yaw rate) pairs: forward, left, right"
+                )
+            object.__setattr__(self, "discrete_actions", table)
         if self.renderer not in ("analytic", "pybullet"):
             raise ValueError(f"EnvConfig.renderer: {self.renderer!r} is not 'analytic' or 'pybullet'")
         if self.collision not in ("analytic", "pybullet"):
@@ -61,6 +82,11 @@ class EnvConfig:
             raise ValueError("EnvConfig: need 0 <= v_min <= v_max")
         if self.control_period <= 0 or self.max_steps <= 0:
             raise ValueError("EnvConfig: control_period and max_steps must be > 0")
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> EnvConfig:
+        """Build from a mapping (e.g. a YAML section); unknown keys raise ValueError naming them."""
+        return _build(cls, data, "EnvConfig")
 
     @property
     def camera(self) -> CameraConfig:
@@ -78,3 +104,11 @@ class EnvConfig:
             return self.discrete_actions
         mid = 0.5 * (self.v_min + self.v_max)
         return ((self.v_max, 0.0), (mid, self.yaw_rate_max), (mid, -self.yaw_rate_max))
+
+
+def _build(cls, data: dict[str, Any], where: str):
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ValueError(f"{where}: unknown field(s) {unknown} (known: {sorted(known)})")
+    return cls(**data)
