@@ -36,6 +36,7 @@ pytestmark = pytest.mark.ros
 REPO_ROOT = Path(__file__).resolve().parents[1]
 EXE = REPO_ROOT / "ros_ws" / "install" / "dacsac_policy" / "lib" / "dacsac_policy" / "policy_node"
 NS = 1_000_000_000
+PARAMS_FILE = REPO_ROOT / "ros_ws" / "src" / "dacsac_policy" / "config" / "policy_node.yaml"
 CONFIG = ActorConfig(encoder=EncoderConfig(input_size=16, channels=(4, 4, 4, 4), feature_dim=8),
                      hidden_dim=16)
 
@@ -66,7 +67,7 @@ def payload(seed: int, version: int) -> bytes:
 
 class Proc:
     def __init__(self, params: dict[str, Any], env: dict[str, str], log: Path) -> None:
-        args = [*_command(), "--ros-args"]
+        args = [*_command(), "--ros-args", "--params-file", str(PARAMS_FILE)]  # shipped YAML, then -p
         for k, v in params.items():
             args += ["-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"]
         self.log = log

@@ -33,6 +33,7 @@ pytestmark = pytest.mark.ros
 REPO_ROOT = Path(__file__).resolve().parents[1]
 EXE = REPO_ROOT / "ros_ws" / "install" / "uav_sim" / "lib" / "uav_sim" / "sim_node"
 NS = 1_000_000_000
+PARAMS_FILE = REPO_ROOT / "ros_ws" / "src" / "uav_sim" / "config" / "sim_node.yaml"
 
 
 def _command() -> list[str]:
@@ -53,7 +54,7 @@ class Proc:
     """A node process whose output is kept for failure messages; killed at the end."""
 
     def __init__(self, params: dict[str, Any], env: dict[str, str], log: Path) -> None:
-        args = [*_command(), "--ros-args"]
+        args = [*_command(), "--ros-args", "--params-file", str(PARAMS_FILE)]  # shipped YAML, then -p
         for k, v in params.items():
             args += ["-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"]
         self.log = log

@@ -1,0 +1,20 @@
+# Parameters of dacsac_policy's policy_node, with their defaults (docs/architecture.md: topics).
+#   ros2 run dacsac_policy policy_node --ros-args --params-file \
+#       $(ros2 pkg prefix dacsac_policy)/share/dacsac_policy/config/policy_node.yaml -p checkpoint:=runs/x/best.pt
+# `/**` applies them whatever the node is named or namespaced (the launcher renames it per simulator).
+/**:
+  ros__parameters:
+    checkpoint: ""               # trainer checkpoint (.pt) or actor payload (.safetensors); "" = wait for policy/weights
+    deterministic: true          # true: mean action (flight, evaluation); false: sampled (training)
+    seed: -1                     # action sampler seed; < 0 = 0
+    mode: lockstep               # lockstep (answer depth once odom with the same stamp is there) | realtime
+    cmd_vel_stamped: true        # false: publish plain geometry_msgs/Twist
+    max_speed: 2.0               # |linear.x| limit, m/s
+    max_yaw_rate: 1.0471975511965976  # |angular.z| limit, rad/s (60 deg/s)
+    depth_timeout: 0.5           # realtime: zero velocity when the newest depth is older than this, s
+    watchdog_period: 0.1         # realtime: stale-depth watchdog period, s
+    discrete_forward_speed: 1.0  # discrete actors: forward speed of each action, m/s
+    discrete_yaw_rate: 1.0471975511965976  # discrete actors: yaw rate of turn left / right, rad/s
+    max_range_m: 0.0             # no-return value / clip used to decode images, m; 0 = the policy's own
+    diagnostics_period: 1.0      # s between /diagnostics messages
+    warn_period: 5.0             # s between repeats of one warning
