@@ -34,7 +34,7 @@
 /**/trainer_node:
   ros__parameters:
     checkpoint_every: 25
-    torch_threads: 2          # the simulator and the policy wait while the trainer learns
+    torch_threads: 1          # measured: 2 threads on a busy 2-core machine ran 9x slower than 1
     save_buffers: true
     wait_for_policy_s: 20.0
     episode_flush_s: 5.0

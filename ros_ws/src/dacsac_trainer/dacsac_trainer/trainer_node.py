@@ -485,7 +485,8 @@ class TrainerNode(Node):
         if stats is not None:
             self.counters["updates"] += int(stats.n_updates)
         self._record(link, ep, stats)
-        self._push_weights(link)
+        if link.pushed_version != self.version:
+            self._push_weights(link)  # only a newer version: policies refuse a repeated one
         if final:
             link.state = "idle"
             return
