@@ -49,3 +49,15 @@ def test_vector_spaces_and_discrete():
     obs, r, _, _, info = venv.step(np.array([0, 1, 2, 0]))
     assert r.shape == (4,) and info["position"].shape == (4, 3)
     assert venv.world.obstacle_order == "23145"
+
+
+def test_make_vec_uses_the_batched_env():
+    import gymnasium as gym
+    import uav_sim
+
+    venv = gym.make_vec(
+        uav_sim.ENV_ID, num_envs=2, vectorization_mode="vector_entry_point", world="env3", seed=0
+    )
+    assert isinstance(venv, CorridorVectorEnv)
+    obs, _ = venv.reset()
+    assert obs["depth"].shape == (2, 1, 64, 64)

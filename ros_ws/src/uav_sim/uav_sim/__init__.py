@@ -7,6 +7,11 @@ from gymnasium.envs.registration import register, registry
 ENV_ID = "uav_sim/Corridor-v0"
 
 if ENV_ID not in registry:
-    register(id=ENV_ID, entry_point="uav_sim.env:CorridorEnv", disable_env_checker=True)
+    register(
+        id=ENV_ID,
+        entry_point="uav_sim.env:CorridorEnv",
+        vector_entry_point="uav_sim.vector_env:CorridorVectorEnv",
+        disable_env_checker=True,
+    )
 
 __all__ = ["ENV_ID"]
