@@ -102,6 +102,8 @@ def test_invalid_yaml_and_missing_file(tmp_path):
     path = _write(tmp_path, "corridor: [1, 2\n")
     with pytest.raises(WorldError, match=r"w\.yaml: field '<yaml>'"):
         load_world(path)
+    with pytest.raises(WorldError, match=r"w\.yaml: field '<root>'"):
+        load_world(_write(tmp_path, "- 1\n- 2\n"))
     with pytest.raises(WorldError, match=r"nope\.yaml"):
         load_world(str(tmp_path / "nope.yaml"))
 

@@ -214,7 +214,7 @@ class _Reader:
         if value is None:
             return {}
         if not isinstance(value, dict):
-            raise self.fail(fld, f"expected a mapping, got {type(value).__name__}")
+            raise self.fail(fld or "<root>", f"expected a mapping, got {type(value).__name__}")
         for k in value:
             if k not in allowed:
                 raise self.fail(f"{fld}.{k}" if fld else str(k), f"unknown key (allowed: {sorted(allowed)})")
