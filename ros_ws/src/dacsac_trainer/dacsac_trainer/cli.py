@@ -20,6 +20,7 @@ COMMANDS: list[tuple[str, str, str]] = [
 
 BENCH_COMMANDS: list[tuple[str, str, str]] = [
     ("sim", "uav_sim.bench", "depth frames/s of both backends and env steps/s, single and batched"),
+    ("ros", "dacsac_trainer.bench_ros", "ROS 2 loop (sim, policy, trainer processes) vs in-process steps/s"),
 ]
 
 
