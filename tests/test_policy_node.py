@@ -340,20 +340,24 @@ def test_realtime_checkpoint_stale_depth_gives_zero(ros, tmp_path: Path) -> None
     assert node.alive(), node.output()
 
 
-def test_plain_twist_output(ros, tmp_path: Path) -> None:
+def test_plain_twist_and_lockstep_answer_waits_for_the_goal(ros, tmp_path: Path) -> None:
     start, client = ros
     ckpt = tmp_path / "actor.safetensors"
     ckpt.write_bytes(payload(seed=5, version=1))
-    start({"checkpoint": str(ckpt), "cmd_vel_stamped": False})
+    node = start({"checkpoint": str(ckpt), "cmd_vel_stamped": False, "diagnostics_period": 0.2})
     twists = client.cmds
-    client.publish_goal(50.0, 0.0)
-    deadline = time.monotonic() + 40
-    while not any(t.linear.x > 0.0 for t in twists) and time.monotonic() < deadline:
+    client.spin_until(lambda: client.diags, 40, "the node's diagnostics")
+    for _ in range(3):  # observations before the latched goal: no zero-command step, the answer waits
         key = client.next_key()
         client.publish_depth(key)
         client.publish_odom(key)
-        client.spin_for(0.3)
-    assert any(t.linear.x > 0.0 for t in twists), "no plain Twist answer"
+        client.spin_for(0.2)
+    assert not twists, "answered before the goal was known"
+    client.publish_goal(50.0, 0.0)
+    client.spin_until(lambda: twists, 10, "the answer once the goal arrives")
+    client.spin_for(0.3)
+    assert len(twists) == 1 and twists[0].linear.x > 0.0, twists
+    assert node.alive()
 
 
 @pytest.mark.parametrize(("params", "needle"), [

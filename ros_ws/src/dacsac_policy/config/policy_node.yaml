@@ -17,4 +17,5 @@
     discrete_yaw_rate: 1.0471975511965976  # discrete actors: yaw rate of turn left / right, rad/s
     max_range_m: 0.0             # no-return value / clip used to decode images, m; 0 = the policy's own
     diagnostics_period: 1.0      # s between /diagnostics messages
+    torch_threads: 1             # torch intra-op threads for inference (more costs latency on a busy CPU)
     warn_period: 5.0             # s between repeats of one warning

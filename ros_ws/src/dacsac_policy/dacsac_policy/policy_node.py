@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
+import torch
 from dacsac_interfaces.msg import PolicyWeights
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
@@ -112,6 +113,9 @@ PARAMETERS: dict[str, tuple[Any, str, dict[str, Any], bool]] = {
                     {"floating_point_range": _float_range(0.0, 1000.0)}, False),
     "diagnostics_period": (1.0, "seconds between /diagnostics messages",
                            {"floating_point_range": _float_range(0.05, 60.0)}, True),
+    "torch_threads": (1, "torch intra-op threads for inference (one small image gains nothing from more; "
+                      "more threads on a busy CPU cost 10x latency)", {"integer_range": [IntegerRange(
+                          from_value=1, to_value=256, step=1)]}, True),
     "warn_period": (5.0, "seconds between repeats of one warning",
                     {"floating_point_range": _float_range(0.0, 3600.0)}, False),
 }
@@ -139,6 +143,7 @@ class PolicyNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._last_warn: dict[str, float] = {}
+        torch.set_num_threads(int(self.p["torch_threads"]))
         self.policy: Policy | None = None
         seed = int(self.p["seed"])
         self._seed = seed if seed >= 0 else None
@@ -154,6 +159,7 @@ class PolicyNode(Node):
         self._pending_odom: OrderedDict[int, Odometry] = OrderedDict()
         self._odom: Odometry | None = None
         self._goal: tuple[float, float] | None = None
+        self._awaiting_goal: tuple[Any, np.ndarray, Odometry] | None = None
         self._estop = False
         self._last_depth_steady: float | None = None
         self._last_depth_stamp_ns: int | None = None
@@ -243,6 +249,9 @@ class PolicyNode(Node):
             self._warn("goal", f"ignoring a goal with non-finite position ({x}, {y})")
             return
         self._goal = (float(x), float(y))
+        if self._awaiting_goal is not None:
+            waiting, self._awaiting_goal = self._awaiting_goal, None
+            self._answer(*waiting)
 
     def _on_weights(self, msg: PolicyWeights) -> None:
         try:
@@ -333,6 +342,12 @@ class PolicyNode(Node):
             return
         state = None
         if policy.config.encoder.state_dim:
+            if self._lockstep and odom is not None and self._goal is None:
+                # the latched goal can arrive after the first observation: answer once it is there,
+                # rather than make the simulator step with a zero command
+                self._warn("goal", "no goal yet for the heading state; the answer waits for it")
+                self._awaiting_goal = (stamp, depth, odom)
+                return
             if odom is None or self._goal is None:
                 self._warn("state", f"no {'odom' if odom is None else 'goal'} yet for the heading state; "
                            "zero velocity")
@@ -411,6 +426,8 @@ def main(args: list[str] | None = None) -> int:
             except (KeyboardInterrupt, ExternalShutdownException):
                 break
             except Exception:  # a callback failed: log it and keep serving, never die on a message
+                if not rclpy.ok():
+                    break  # shutting down (SIGINT/SIGTERM) while a callback ran
                 logger.error("callback raised; continuing:\n" + traceback.format_exc())
     finally:
         node.destroy_node()

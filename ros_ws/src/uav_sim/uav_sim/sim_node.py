@@ -358,6 +358,8 @@ def main(args: list[str] | None = None) -> int:
             except (KeyboardInterrupt, ExternalShutdownException):
                 break
             except Exception:  # a callback failed: log it and keep serving, never die on a message
+                if not rclpy.ok():
+                    break  # shutting down (SIGINT/SIGTERM) while a callback ran
                 logger.error("callback raised; continuing:\n" + traceback.format_exc())
     finally:
         node.env.close()
