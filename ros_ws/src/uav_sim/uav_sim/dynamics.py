@@ -132,21 +132,24 @@ def integrate(
     x, y, z = s.pos[idx, 0], s.pos[idx, 1], s.pos[idx, 2]
     yaw, v, w, z_ref = s.yaw[idx], s.v[idx], s.w[idx], s.z_ref[idx]
     vz = s.vz[idx]
-    for k in range(n_sub):
+    gust = np.where(gust_left > 0.0, gust_vz, 0.0)
+    hist = []
+    for _ in range(n_sub):
         v_new = np.maximum(v + np.minimum(np.maximum((v_target - v) * a_v, -dv_max), dv_max), 0.0)
         w_new = w + np.minimum(np.maximum((w_target - w) * a_w, -dw_max), dw_max)
         yaw_new = yaw + 0.5 * (w + w_new) * dt
-        v_mid = 0.5 * (v + v_new)
+        step = 0.5 * (v + v_new) * dt
         yaw_mid = 0.5 * (yaw + yaw_new)
-        vz = np.minimum(np.maximum(cfg.altitude_gain * (z_ref - z), -climb), climb)
-        vz = vz + np.where(gust_left > 0.0, gust_vz, 0.0)
-        x = x + v_mid * np.cos(yaw_mid) * dt
-        y = y + v_mid * np.sin(yaw_mid) * dt
+        vz = np.minimum(np.maximum(cfg.altitude_gain * (z_ref - z), -climb), climb) + gust
+        x = x + step * np.cos(yaw_mid)
+        y = y + step * np.sin(yaw_mid)
         z = z + vz * dt
         yaw = (yaw_new + np.pi) % (2.0 * np.pi) - np.pi
         v, w = v_new, w_new
         gust_left = np.maximum(gust_left - dt, 0.0)
-        out[idx, k, 0], out[idx, k, 1], out[idx, k, 2], out[idx, k, 3] = x, y, z, yaw
+        gust = np.where(gust_left > 0.0, gust, 0.0)
+        hist.append((x, y, z, yaw))
+    out[idx] = np.array(hist).transpose(2, 0, 1)
     s.pos[idx, 0], s.pos[idx, 1], s.pos[idx, 2] = x, y, z
     s.yaw[idx], s.v[idx], s.w[idx], s.vz[idx] = yaw, v, w, vz
     s.gust_vz[idx], s.gust_left[idx] = gust_vz, gust_left
