@@ -16,6 +16,8 @@ from __future__ import annotations
 import contextlib
 import itertools
 import math
+import os
+import sys
 
 import numpy as np
 import pybullet as pb
@@ -29,12 +31,28 @@ _SHELL = 0.5  # thickness (m) of the corridor's floor, ceiling and walls
 _TILE = 5.0  # length (m) of the shell tiles (keeps TinyRenderer triangles small)
 
 
+def _connect_direct() -> BulletClient:
+    """A DIRECT BulletClient, without the 'argv[0]=' line PyBullet's C code prints to stdout on connect."""
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError):
+        return BulletClient(connection_mode=pb.DIRECT)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            return BulletClient(connection_mode=pb.DIRECT)
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 class Scene:
     """The static world plus a drone body in a private PyBullet DIRECT client."""
 
     def __init__(self, world: World) -> None:
         self.world = world
-        self.client = BulletClient(connection_mode=pb.DIRECT)
+        self.client = _connect_direct()
         self.client.setGravity(0, 0, 0)
         self.static_bodies: list[int] = []
         self._build()
