@@ -20,7 +20,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 torch = pytest.importorskip("torch")
-from dacsac_interfaces.msg import PolicyWeights  # noqa: E402
+from dacsac_interfaces.msg import PolicyWeights, StepInfo  # noqa: E402
 from dacsac_policy.networks import ActorConfig, EncoderConfig  # noqa: E402
 from dacsac_policy.policy import Policy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
@@ -66,8 +66,9 @@ def payload(seed: int, version: int) -> bytes:
 
 
 class Proc:
-    def __init__(self, params: dict[str, Any], env: dict[str, str], log: Path) -> None:
-        args = [*_command(), "--ros-args", "--params-file", str(PARAMS_FILE)]  # shipped YAML, then -p
+    def __init__(self, params: dict[str, Any], env: dict[str, str], log: Path,
+                 command: list[str] | None = None, params_file: Path = PARAMS_FILE) -> None:
+        args = [*(command or _command()), "--ros-args", "--params-file", str(params_file)]  # YAML, then -p
         for k, v in params.items():
             args += ["-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"]
         self.log = log
@@ -193,9 +194,9 @@ def ros(ros_env: dict[str, str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
     procs: list[Proc] = []
     client = Client(int(ros_env["ROS_DOMAIN_ID"]), f"policy_test_{os.getpid()}")
 
-    def start(params: dict[str, Any]) -> Proc:
+    def start(params: dict[str, Any], **kwargs: Any) -> Proc:
         client.listen(bool(params.get("cmd_vel_stamped", True)))
-        proc = Proc(params, ros_env, tmp_path / f"policy{len(procs)}.log")
+        proc = Proc(params, ros_env, tmp_path / f"node{len(procs)}.log", **kwargs)
         procs.append(proc)
         return proc
 
@@ -358,6 +359,34 @@ def test_plain_twist_and_lockstep_answer_waits_for_the_goal(ros, tmp_path: Path)
     client.spin_for(0.3)
     assert len(twists) == 1 and twists[0].linear.x > 0.0, twists
     assert node.alive()
+
+
+def test_closed_loop_with_sim_node(ros, tmp_path: Path) -> None:
+    """sim_node and policy_node in lockstep: every step answers the previous observation's stamp."""
+    start, client = ros
+    ckpt = tmp_path / "actor.safetensors"
+    ckpt.write_bytes(payload(seed=6, version=1))
+    sim_exe = REPO_ROOT / "ros_ws" / "install" / "uav_sim" / "lib" / "uav_sim" / "sim_node"
+    sim_cmd = [str(sim_exe)] if sim_exe.is_file() else [sys.executable, "-m", "uav_sim.sim_node"]
+    period_ns = NS // 4
+    sim = start({"image_width": 32, "image_height": 32, "seed": 0, "auto_reset": True, "max_steps": 30},
+                command=sim_cmd, params_file=REPO_ROOT / "ros_ws/src/uav_sim/config/sim_node.yaml")
+    policy = start({"checkpoint": str(ckpt), "deterministic": False, "seed": 1})
+    infos: list[StepInfo] = []
+    client.node.create_subscription(StepInfo, "step_info", infos.append, reliable(50))
+    client.spin_until(lambda: len(infos) >= 5, 60, "the loop to run: " + sim.output() + policy.output())
+    n0, t0 = len(infos), time.monotonic()
+    client.spin_for(3.0)
+    rate = (len(infos) - n0) / (time.monotonic() - t0)
+    print(f"lockstep sim_node + policy_node (32x32, tiny actor): {rate:.0f} steps/s")
+    assert rate > 5.0
+    answered = {stamp_ns(m.header.stamp) for m in client.cmds}
+    for info in infos[n0 + 2 :]:
+        if info.step > 0:  # step k is the effect of cmd_vel stamped with observation k - 1
+            assert stamp_ns(info.header.stamp) - period_ns in answered, f"step {info.step} without command"
+    assert any(m.episode_id > 0 for m in infos), "no automatic reset after max_steps"
+    assert not any(is_zero(m) for m in client.cmds), "zero commands in a healthy loop"
+    assert sim.alive() and policy.alive()
 
 
 @pytest.mark.parametrize(("params", "needle"), [
