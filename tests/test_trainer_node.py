@@ -2,9 +2,19 @@
 
 from __future__ import annotations
 
+import csv
+import json
+import os
 import random
+import re
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
 
 import pytest
+import yaml
 from dacsac_trainer.assembler import StepRecord, TransitionAssembler
 
 
@@ -146,3 +156,193 @@ def test_assembler_bounds_what_it_holds() -> None:
     _feed(asm, _episode_messages(0, 3, 10**12))
     (ep,) = asm.poll()
     _check(ep, 0, 3)
+
+
+# --------------------------------------------------------------------------- the node, as processes
+
+PROBE = textwrap.dedent(
+    """
+    # Records what the policy and the trainer say in /sim0, and feeds the trainer bad input meanwhile.
+    import base64, json, math, signal, sys, time
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
+    from dacsac_interfaces.msg import PolicyWeights, StepInfo
+    from geometry_msgs.msg import PoseStamped, TwistStamped
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import Image
+
+    out_path, inject_s = sys.argv[1], float(sys.argv[2])
+    rclpy.init()
+    node = Node("probe")
+    rel = QoSProfile(depth=1000, reliability=QoSReliabilityPolicy.RELIABLE)
+    latched = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
+                         durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
+    rec = {"depth": {}, "odom": {}, "cmd": {}, "info": {}, "weights": {}, "goal": None}
+    key = lambda st: str(st.sec * 1_000_000_000 + st.nanosec)
+    node.create_subscription(Image, "/sim0/depth/image", lambda m: rec["depth"].__setitem__(
+        key(m.header.stamp), [m.height, m.width, base64.b64encode(bytes(m.data)).decode()]), rel)
+    def on_odom(m):
+        p, q = m.pose.pose.position, m.pose.pose.orientation
+        rec["odom"][key(m.header.stamp)] = [p.x, p.y, math.atan2(2 * (q.w * q.z + q.x * q.y),
+                                                               1 - 2 * (q.y * q.y + q.z * q.z))]
+    node.create_subscription(Odometry, "/sim0/odom", on_odom, rel)
+    node.create_subscription(TwistStamped, "/sim0/cmd_vel", lambda m: rec["cmd"].setdefault(
+        key(m.header.stamp), [m.twist.linear.x, m.twist.angular.z]), rel)
+    node.create_subscription(StepInfo, "/sim0/step_info", lambda m: rec["info"].setdefault(
+        key(m.header.stamp), [m.episode_id, m.step]), rel)
+    node.create_subscription(PoseStamped, "/sim0/goal", lambda m: rec.__setitem__(
+        "goal", [m.pose.position.x, m.pose.position.y]), latched)
+    def on_weights(m):
+        rec["weights"][str(m.version)] = base64.b64encode(bytes(m.payload)).decode()
+    node.create_subscription(PolicyWeights, "/sim0/policy/weights", on_weights, latched)
+    img_pub = node.create_publisher(Image, "/sim0/depth/image", 10)
+    cmd_pub = node.create_publisher(TwistStamped, "/sim0/cmd_vel", 10)
+    info_pub = node.create_publisher(StepInfo, "/sim0/step_info", 50)
+    sent = {"images": 0, "commands": 0, "infos": 0}
+    t0 = time.monotonic()
+    def inject():
+        if time.monotonic() - t0 > inject_s:
+            return
+        n = sum(sent.values())
+        bad = Image(height=32, width=32, encoding="32FC1", step=7, data=b"abc")  # step and size wrong
+        bad.header.stamp.sec = 900_000 + n
+        img_pub.publish(bad)
+        cmd = TwistStamped()
+        cmd.header.stamp.sec = 900_000 + n
+        cmd.twist.linear.x, cmd.twist.angular.z = float("nan"), 0.1
+        cmd_pub.publish(cmd)
+        info = StepInfo(episode_id=999_999, step=5, reward=1.0)
+        info.header.stamp.sec = 900_000 + n
+        info_pub.publish(info)
+        for k in sent:
+            sent[k] += 1
+    node.create_timer(0.1, inject)
+    stop = []
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    while not stop:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    rec["sent"] = sent
+    with open(out_path, "w") as fh:
+        json.dump(rec, fh)
+    node.destroy_node()
+    rclpy.shutdown()
+    """
+)
+
+
+def _test_stack_yaml(repo_root: Path, out: Path, **overrides) -> Path:
+    data = yaml.safe_load((repo_root / "ros_ws/src/dacsac_trainer/config/ros_test.yaml").read_text())
+    for section, values in overrides.items():
+        data.setdefault(section, {}).setdefault("ros__parameters", {}).update(values)
+    path = out / "stack.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.mark.ros
+def test_trainer_node_trains_over_three_processes_and_survives_bad_input(
+    repo_root: Path, tmp_path: Path, ros_env: dict[str, str]
+) -> None:
+    """sim_node + policy_node + trainer_node as processes: 4 short episodes while a probe injects junk."""
+    from dacsac_trainer import stack
+
+    out = tmp_path / "run"
+    out.mkdir()
+    learner_yaml = repo_root / "ros_ws/src/dacsac_trainer/config/ros_test_learner.yaml"
+    cfg = _test_stack_yaml(repo_root, out, **{"/**/policy_node": {"deterministic": True}})
+    probe_out = tmp_path / "probe.json"
+    probe = subprocess.Popen([sys.executable, "-c", PROBE, str(probe_out), "1e9"], env=ros_env, text=True,
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        opts = stack.StackOptions(config_path=cfg, world="env1", episodes=4, num_sims=1, out_dir=out,
+                                  train_config=str(learner_yaml), report=False, progress=False,
+                                  domain_id=int(ros_env["ROS_DOMAIN_ID"]), discovery="LOCALHOST")
+        opts.trainer_parameters = {"wait_for_policy_s": 30.0}
+        result = stack.run_stack(opts)
+    finally:
+        os.killpg(probe.pid, signal.SIGINT)
+        probe_log = probe.communicate(timeout=30)[0]
+    trainer_log = (out / "logs" / "trainer.log").read_text()
+    sim_log = (out / "logs" / "sim0.log").read_text()
+    policy_log = (out / "logs" / "policy0.log").read_text()
+    assert result.returncode == 0, f"{result.reason}\n{trainer_log[-3000:]}"
+    assert result.exit_codes["trainer"] == 0
+    summary = json.loads((out / "trainer_summary.json").read_text())
+
+    # The weight version rises with every episode (each one ends with updates in this config).
+    rows = list(csv.DictReader((out / "episodes.csv").open()))
+    assert [int(r["version"]) for r in rows] == [1, 2, 3, 4]
+    swapped = [int(v) for v in re.findall(r"weights swapped in: version (\d+)", policy_log)]
+    assert swapped[:1] == [0] and swapped == sorted(swapped) and swapped[-1] >= 3, policy_log
+
+    # Every transition the trainer learned is a step the simulator made, episode by episode.
+    ended = re.findall(r"episode (\d+) ended: \w+ after (\d+) steps", sim_log)
+    sim_steps = {int(e): int(n) for e, n in ended}
+    learned = summary["episode_log"]
+    assert len(learned) == 4
+    for ep in learned:
+        assert ep["steps"] == sim_steps[ep["episode_id"]], (ep, sim_steps)
+    assert summary["transitions"] == sum(sim_steps[ep["episode_id"]] for ep in learned)
+    assert all(r["complete"] == "True" for r in rows)
+
+    # Bad input was seen, logged and survived.
+    counters = summary["counters"]
+    assert counters["bad_images"] >= 1 and counters["bad_commands"] >= 1
+    assert counters["rejected_step_info"] >= 1
+    assert "dropped a depth image" in trainer_log and "non-finite cmd_vel" in trainer_log
+    assert "unknown episode 999999" in trainer_log
+
+    # The policy's actions change after a push: mid-episode commands match the pushed version's actor
+    # on the recorded observation, and differ from what the previous version would have done.
+    rec = json.loads(probe_out.read_text())
+    assert rec["sent"]["images"] >= 1, probe_log
+    _check_actions_follow_pushes(rec, learned)
+
+    # The shutdown checkpoint loads for evaluation.
+    _check_checkpoint_evaluates(out / "checkpoint.pt", tmp_path)
+
+
+def _check_actions_follow_pushes(rec: dict, learned: list[dict]) -> None:
+    import base64
+
+    import numpy as np
+    from dacsac_policy.policy import Policy
+    from dacsac_policy.preprocess import heading_state
+
+    policies = {int(v): Policy.from_weights(base64.b64decode(p)) for v, p in rec["weights"].items()}
+    by_step = {(e, s): stamp for stamp, (e, s) in rec["info"].items()}
+    checked = 0
+    for k, ep in enumerate(learned):
+        version = k  # episode k+1 of the run is flown with the weights pushed after episode k
+        stamp = by_step.get((ep["episode_id"], 3))
+        if stamp is None or stamp not in rec["cmd"] or version not in policies or version - 1 not in policies:
+            continue
+        h, w, data = rec["depth"][stamp]
+        depth = np.frombuffer(base64.b64decode(data), dtype=np.float32).reshape(h, w)
+        x, y, yaw = rec["odom"][stamp]
+        state = heading_state(x, y, yaw, *rec["goal"])
+        sent = np.array(rec["cmd"][stamp])
+        now = policies[version].act(depth, state, deterministic=True)
+        before = policies[version - 1].act(depth, state, deterministic=True)
+        assert np.allclose(sent, now, atol=1e-4), (k, sent, now)
+        assert not np.allclose(now, before, atol=1e-6), f"version {version} acts like {version - 1}"
+        checked += 1
+    assert checked >= 2, f"only {checked} episodes could be checked: {sorted(rec['weights'])}"
+
+
+def _check_checkpoint_evaluates(checkpoint: Path, tmp_path: Path) -> None:
+    """``dacsac eval`` (the trainer package's evaluation) runs on the checkpoint."""
+    from dacsac_trainer.checkpoint import load_learner
+
+    learner, extra = load_learner(checkpoint)
+    assert learner.version >= 4 and extra["episode"] == 4
+    try:
+        import dacsac_trainer.evaluate  # noqa: F401
+    except ImportError:
+        pytest.skip("dacsac_trainer.evaluate is not there yet; the checkpoint loads with load_learner")
+    out = subprocess.run([sys.executable, "-m", "dacsac_trainer.cli", "eval", "--checkpoint", str(checkpoint),
+                          "--episodes", "2", "--out", str(tmp_path / "eval")],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]

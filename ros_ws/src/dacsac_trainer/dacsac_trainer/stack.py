@@ -490,6 +490,8 @@ def run_stack(opts: StackOptions, specs: list[ProcessSpec] | None = None) -> Sta
         try:
             for spec in specs:
                 supervisor.start(spec)
+            pids = {c.spec.name: c.pid for c in supervisor.children}
+            (out / "logs" / "pids.json").write_text(json.dumps(pids) + "\n")
             trainer = next(c for c in supervisor.children if c.spec.role == "trainer")
             while True:
                 if interrupt.signum is not None:

@@ -3,11 +3,11 @@
 For each simulator namespace in ``namespaces`` (``""`` = this node's own namespace) it subscribes
 (docs/architecture.md, relative names):
 
-  sub  <ns>/depth/image     sensor_msgs/Image 32FC1 m / 16UC1 mm            reliable, depth 10
-  sub  <ns>/odom            nav_msgs/Odometry                               reliable, depth 10
+  sub  <ns>/depth/image     sensor_msgs/Image 32FC1 m / 16UC1 mm            reliable, depth queue_depth
+  sub  <ns>/odom            nav_msgs/Odometry                               reliable, depth queue_depth
   sub  <ns>/goal            geometry_msgs/PoseStamped                       reliable, transient local
-  sub  <ns>/cmd_vel         geometry_msgs/TwistStamped (stamp = observation) reliable, depth 10
-  sub  <ns>/step_info       dacsac_interfaces/StepInfo                      reliable, depth 50
+  sub  <ns>/cmd_vel         geometry_msgs/TwistStamped (stamp = observation) reliable, depth queue_depth
+  sub  <ns>/step_info       dacsac_interfaces/StepInfo                      reliable, depth queue_depth
   pub  <ns>/policy/weights  dacsac_interfaces/PolicyWeights (safetensors)   reliable, transient local
   cli  <ns>/reset           dacsac_interfaces/Reset
   sub  /diagnostics         (reads the policy nodes' weight_version before the first reset)
@@ -85,6 +85,8 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "reset_seed": (-1, "seed sent with the first reset of each simulator (< 0 = the simulator's stream)"),
     "max_range_m": (0.0, "depth no-return value (m); 0 = the learner config's env.max_range or 20"),
     "torch_threads": (0, "torch threads for learning (0 = torch's default)"),
+    "queue_depth": (1000, "reader queue of every subscription (the trainer is not in the lockstep loop, so "
+                    "it may lag behind it; a short keep-last queue would drop pieces)"),
     "wait_for_policy_s": (20.0, "before the first reset, wait this long for each policy node to report "
                           "loaded weights on /diagnostics (0 = do not wait)"),
     "episode_flush_s": (5.0, "finish an episode without its missing pieces this long after its last step"),
@@ -92,6 +94,7 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "success_window": (20, "episodes in the moving success rate and mean reward"),
     "warn_period_s": (5.0, "seconds between repeats of one warning"),
     "plot": (True, "draw reward_curve.png at checkpoints and at the end"),
+    "tensorboard": (True, "write TensorBoard scalars to checkpoint_dir/tb (as dacsac train does)"),
 }
 
 
@@ -178,6 +181,15 @@ class TrainerNode(Node):
         self.episodes_started = self.episodes_done
         self.budget = int(self.p["episodes"])
         self.history: list[dict[str, Any]] = self._load_history()
+        self._tb = None
+        if self.p["tensorboard"]:
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+
+                self._tb = SummaryWriter(str(self.out_dir / "tb"))
+            except Exception as exc:  # tensorboard missing: the CSV logs remain
+                self.get_logger().warning(f"no TensorBoard logs: {exc}")
+        (self.out_dir / "config.json").write_text(json.dumps(self.learner.config.to_dict(), indent=2) + "\n")
         self.recent = deque((h["success"] for h in self.history[-int(self.p["success_window"]):]),
                             maxlen=int(self.p["success_window"]))
         self.recent_reward = deque((h["reward"] for h in self.history[-int(self.p["success_window"]):]),
@@ -223,22 +235,26 @@ class TrainerNode(Node):
             low, high = _action_bounds(cfg)
             self.learner = Learner(cfg, low, high, max_range_m=max_range, seed=int(self.p["seed"]))
         version, payload = self.learner.actor_weights()
-        return (version, payload, int(extra.get("episodes", self.learner.episodes)),
-                int(extra.get("transitions", self.learner.total_steps)), float(self.learner.max_range_m))
+        self._resumed_extra = extra
+        episodes = int(extra.get("episode", extra.get("episodes", self.learner.episodes)))
+        return (version, payload, episodes, int(extra.get("transitions", self.learner.total_steps)),
+                float(self.learner.max_range_m))
 
     def _make_link(self, ns: str) -> SimLink:
-        link = SimLink(ns, TransitionAssembler(("depth", "odom"), make_obs=None))
+        link = SimLink(ns, TransitionAssembler(("depth", "odom"), make_obs=None, max_pending=4096))
         link.assembler._make_obs = lambda parts, lk=link: self._make_obs(lk, parts)
         prefix = f"{ns}/" if ns else ""
+        depth = int(self.p["queue_depth"])
         self.create_subscription(Image, prefix + "depth/image", lambda m, lk=link: self._on_depth(lk, m),
-                                 _qos(10))
-        self.create_subscription(Odometry, prefix + "odom", lambda m, lk=link: self._on_odom(lk, m), _qos(10))
+                                 _qos(depth))
+        self.create_subscription(Odometry, prefix + "odom", lambda m, lk=link: self._on_odom(lk, m),
+                                 _qos(depth))
         self.create_subscription(PoseStamped, prefix + "goal", lambda m, lk=link: self._on_goal(lk, m),
                                  _qos(1, latched=True))
         self.create_subscription(TwistStamped, prefix + "cmd_vel", lambda m, lk=link: self._on_cmd(lk, m),
-                                 _qos(10))
+                                 _qos(depth))
         self.create_subscription(StepInfo, prefix + "step_info", lambda m, lk=link: self._on_step_info(lk, m),
-                                 _qos(50))
+                                 _qos(depth))
         link.weights_pub = self.create_publisher(PolicyWeights, prefix + "policy/weights",
                                                  _qos(1, latched=True))
         link.reset_client = self.create_client(Reset, prefix + "reset")
@@ -516,6 +532,7 @@ class TrainerNode(Node):
         self.recent.append(row["success"])
         self.recent_reward.append(row["reward"])
         self._append_csv(row)
+        self._append_train_csv(row, stats)
         self._emit_progress(row, link)
 
     def _emit_progress(self, row: dict[str, Any] | None, link: SimLink | None) -> None:
@@ -549,23 +566,54 @@ class TrainerNode(Node):
                 writer.writeheader()
             writer.writerow(row)
 
+    def _append_train_csv(self, row: dict[str, Any], stats: Any) -> None:
+        """progress.csv and TensorBoard scalars exactly as ``dacsac train`` writes them."""
+        from dacsac_trainer.train import CSV_FIELDS
+
+        loss = stats.losses if stats is not None else {}
+        train_row = {
+            "episode": row["episode"], "world": self.p["world"] or "sim", "steps": row["steps"],
+            "reward": row["reward"], "outcome": row["outcome"], "success": int(row["success"]),
+            "n_updates": row["updates"], "version": row["version"],
+            "alpha": round(loss.get("alpha", math.nan), 6),
+            "critic_loss": round(loss.get("critic_loss", math.nan), 6),
+            "q_mean": round(loss.get("q_mean", math.nan), 4), "update_s": row["update_s"],
+            "wall_s": row["episode_s"],
+        }
+        path = self.out_dir / "progress.csv"
+        new = not path.exists()
+        with path.open("a", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=CSV_FIELDS, extrasaction="ignore")
+            if new:
+                writer.writeheader()
+            writer.writerow(train_row)
+        if self._tb is not None:
+            n = row["episode"]
+            self._tb.add_scalar("episode/reward", row["reward"], n)
+            rate = float(np.mean([h["success"] for h in self.history[-50:]]))
+            self._tb.add_scalar("episode/success_rate_50", rate, n)
+            self._tb.add_scalar("episode/steps", row["steps"], n)
+            for k, v in loss.items():
+                self._tb.add_scalar(f"update/{k}", v, n)
+
     def _load_history(self) -> list[dict[str, Any]]:
-        path = self.out_dir / "episodes.csv"
-        if not (self.p["resume"] and path.exists()):
-            if path.exists():
-                path.unlink()  # a fresh run: do not mix its log with an old one
+        """Per-episode reward and success so far: from the resumed checkpoint, else empty (fresh logs)."""
+        logs = [self.out_dir / "episodes.csv", self.out_dir / "progress.csv"]
+        if not self.p["resume"]:
+            for path in logs:
+                path.unlink(missing_ok=True)  # a fresh run: do not mix its logs with an old one's
             return []
-        rows = []
-        with path.open() as fh:
-            for r in csv.DictReader(fh):
-                try:
-                    if int(r["episode"]) > self.episodes_done:
-                        continue
-                    rows.append({"episode": int(r["episode"]), "reward": float(r["reward"]),
-                                 "success": r["success"] == "True", "steps": int(r["steps"])})
-                except (KeyError, ValueError):
-                    continue
-        return rows
+        extra = getattr(self, "_resumed_extra", {}) or {}
+        for path in logs:  # rows written after the checkpoint was saved belong to a lost future
+            if path.exists():
+                with path.open() as fh:
+                    rows = list(csv.reader(fh))
+                keep = [r for r in rows[1:] if r and r[0].isdigit() and int(r[0]) <= self.episodes_done]
+                with path.open("w", newline="") as fh:
+                    csv.writer(fh).writerows(rows[:1] + keep)
+        return [{"episode": i + 1, "reward": float(r), "success": bool(ok)}
+                for i, (r, ok) in enumerate(zip(extra.get("rewards", []), extra.get("successes", []),
+                                                strict=False))]
 
     def summary(self) -> dict[str, Any]:
         stats = {lk.label: vars(lk.assembler.stats) for lk in self.links}
@@ -579,8 +627,10 @@ class TrainerNode(Node):
     # ---------------------------------------------------------------------------- checkpoint
     def save_checkpoint(self, wait: bool = True) -> None:
         """Save on the worker thread (after any running update); ``wait`` blocks until written."""
-        extra = {"episodes": int(self.episodes_done), "transitions": int(self.transitions),
-                 "version": int(self.version)}
+        # The keys of ``dacsac train`` checkpoints (episode, rewards, successes, best_success) plus ours.
+        extra = {"episode": int(self.episodes_done), "transitions": int(self.transitions),
+                 "version": int(self.version), "rewards": [float(h["reward"]) for h in self.history],
+                 "successes": [bool(h["success"]) for h in self.history], "best_success": -1.0}
         fut = self._worker.submit(self._save, extra, self.summary(), list(self.history))
         if wait:
             fut.result()
@@ -594,14 +644,19 @@ class TrainerNode(Node):
         (self.out_dir / "trainer_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         if self.p["plot"]:
             try:
-                plot_rewards(history, self.out_dir / "reward_curve.png")
+                from dacsac_trainer.train import plot_rewards
+
+                plot_rewards([float(h["reward"]) for h in history], self.out_dir / "reward_curve.png",
+                             title=f"{self.learner.config.algo} over ROS 2 ({len(self.links)} sim)")
             except Exception as exc:  # a missing plotting backend never costs the checkpoint
                 self.get_logger().warning(f"reward plot failed: {exc}")
-        self.get_logger().info(f"checkpoint saved: {self.checkpoint_path} ({extra['episodes']} episodes, "
+        self.get_logger().info(f"checkpoint saved: {self.checkpoint_path} ({extra['episode']} episodes, "
                                f"version {extra['version']}, {time.perf_counter() - t0:.1f} s)")
 
     def close(self) -> None:
         self._worker.shutdown(wait=True)
+        if self._tb is not None:
+            self._tb.close()
 
 
 def _action_bounds(cfg: Any) -> tuple[list[float], list[float]]:
@@ -616,39 +671,6 @@ def _action_bounds(cfg: Any) -> tuple[list[float], list[float]]:
     if "yaw_rate_max" in env:
         low[1], high[1] = -float(env["yaw_rate_max"]), float(env["yaw_rate_max"])
     return low, high
-
-
-def plot_rewards(history: list[dict[str, Any]], path: Path) -> None:
-    """Episode reward and moving success rate over episodes."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    if not history:
-        return
-    ep = [h["episode"] for h in history]
-    rew = np.array([h["reward"] for h in history], dtype=float)
-    succ = np.array([1.0 if h["success"] else 0.0 for h in history])
-    win = max(1, min(20, len(rew)))
-    kernel = np.ones(win) / win
-    fig, ax = plt.subplots(figsize=(8, 4))
-    ax.plot(ep, rew, alpha=0.35, label="episode reward")
-    if len(rew) >= win:
-        ax.plot(ep[win - 1:], np.convolve(rew, kernel, mode="valid"), label=f"mean of {win}")
-    ax.set_xlabel("episode")
-    ax.set_ylabel("cumulative reward")
-    ax2 = ax.twinx()
-    if len(succ) >= win:
-        ax2.plot(ep[win - 1:], np.convolve(succ, kernel, mode="valid"), color="tab:green",
-                 label="success rate")
-    ax2.set_ylim(-0.02, 1.02)
-    ax2.set_ylabel("success rate")
-    ax.legend(loc="upper left")
-    ax.set_title("dacsac ros-train")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
 
 
 def main(args: list[str] | None = None) -> int:
