@@ -11,6 +11,8 @@ from uav_sim.env import CorridorEnv, EnvConfig
 from uav_sim.task import RewardConfig, heading_error
 
 
+@pytest.mark.filterwarnings("ignore:.*symmetric and normalized Box action space.*")
+@pytest.mark.filterwarnings("ignore:.*recommend using a symmetric and normalized space.*")
 def test_registered_and_check_env():
     env = gym.make(uav_sim.ENV_ID, world="env1", obstacle_order="12345", seed=0)
     check_env(env.unwrapped, skip_render_check=True)
