@@ -11,7 +11,6 @@ from uav_sim.env import CorridorEnv, EnvConfig
 from uav_sim.task import RewardConfig, heading_error
 
 
-@pytest.mark.filterwarnings("ignore:.*symmetric and normalized Box action space.*")
 @pytest.mark.filterwarnings("ignore:.*recommend using a symmetric and normalized space.*")
 def test_registered_and_check_env():
     env = gym.make(uav_sim.ENV_ID, world="env1", obstacle_order="12345", seed=0)
