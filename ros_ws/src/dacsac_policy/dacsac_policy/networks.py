@@ -38,13 +38,17 @@ class EncoderConfig:
     input_size: network input side in pixels (square); the depth image is area-downsampled to it.
     channels: output channels of conv1..conv4.
     attention: False removes both self-attention layers (the "SAC without attention" baseline).
+    attention_layout: "late" puts both attention layers on the S/8 map (4x4 = 16 positions at S = 32:
+    after pool1 and after conv4); "early" puts attn1 on the S/4 map (8x8 = 64 positions, after conv2)
+    and attn2 after pool1.
     feature_dim: width of the fully connected layer after the conv trunk.
     state_dim: length of the heading state appended after the FC layer (0 for depth only).
     """
 
     input_size: int = 32
-    channels: tuple[int, int, int, int] = (16, 32, 32, 32)
+    channels: tuple[int, int, int, int] = (8, 16, 16, 32)
     attention: bool = True
+    attention_layout: str = "late"
     attention_reduction: int = 8
     feature_dim: int = 64
     state_dim: int = 2
@@ -53,6 +57,10 @@ class EncoderConfig:
         self.channels = tuple(int(c) for c in self.channels)  # YAML gives lists
         if len(self.channels) != 4:
             raise ValueError(f"EncoderConfig.channels needs 4 entries, got {self.channels}")
+        if self.attention_layout not in ("early", "late"):
+            raise ValueError(
+                f"EncoderConfig.attention_layout must be early or late, got {self.attention_layout!r}"
+            )
         if self.input_size % 16 != 0 or self.input_size < 16:
             raise ValueError(f"EncoderConfig.input_size must be a multiple of 16, got {self.input_size}")
 
@@ -109,30 +117,35 @@ class ActorConfig:
 class ConvSelfAttention(nn.Module):
     """Convolutional self-attention (paper Sec. III.D, eq. 5; SAGAN form).
 
-    Q, K, V come from 1x1 convolutions of X (B, C, H, W); A = softmax over positions of Q K^T
-    (B, N, N) with N = H W; O = V A^T reshaped to (B, C, H, W); Y = gamma * O + X with gamma a
-    learnable scalar initialised to 0, so a fresh layer is the identity.
+    Q, K, V are 1x1 convolutions of X (B, C, H, W), computed together as one per-position linear map
+    ``qkv`` (a 1x1 convolution is exactly that; one matmul is ~2x faster on CPU than three convs).
+    A = softmax over positions of Q K^T (B, N, N) with N = H W; O = V A^T reshaped to (B, C, H, W);
+    Y = gamma * O + X with gamma a learnable scalar initialised to 0, so a fresh layer is the identity.
     """
 
     def __init__(self, channels: int, reduction: int = 8) -> None:
         super().__init__()
-        qk = max(1, channels // reduction)
-        self.query = nn.Conv2d(channels, qk, 1)
-        self.key = nn.Conv2d(channels, qk, 1)
-        self.value = nn.Conv2d(channels, channels, 1)
+        self.channels = channels
+        self.qk_dim = max(1, channels // reduction)
+        self.qkv = nn.Linear(channels, 2 * self.qk_dim + channels)
         self.gamma = nn.Parameter(torch.zeros(1))
 
+    def project(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Q (B, N, d), K (B, N, d), V (B, N, C) of positions n = row * W + col."""
+        qkv = self.qkv(x.flatten(2).transpose(1, 2))
+        q, k, v = qkv.split([self.qk_dim, self.qk_dim, self.channels], dim=2)
+        return q, k, v
+
     def attention_map(self, x: torch.Tensor) -> torch.Tensor:
-        """A: (B, N, N), row i = weights of every position j for output position i."""
-        q = self.query(x).flatten(2).transpose(1, 2)  # B, N, qk
-        k = self.key(x).flatten(2)  # B, qk, N
-        return torch.softmax(torch.bmm(q, k), dim=-1)
+        """A: (B, N, N), row i = softmax weights of every position j for output position i."""
+        q, k, _ = self.project(x)
+        return torch.softmax(q @ k.transpose(1, 2), dim=-1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         b, c, h, w = x.shape
-        a = self.attention_map(x)
-        v = self.value(x).flatten(2)  # B, C, N
-        o = torch.bmm(v, a.transpose(1, 2)).view(b, c, h, w)
+        q, k, v = self.project(x)
+        a = torch.softmax(q @ k.transpose(1, 2), dim=-1)
+        o = (a @ v).transpose(1, 2).reshape(b, c, h, w)  # O = V A^T in channel-major form
         return self.gamma * o + x
 
 
@@ -145,16 +158,15 @@ class Encoder(nn.Module):
         c1, c2, c3, c4 = cfg.channels
         self.conv1 = nn.Conv2d(1, c1, 3, stride=2, padding=1)
         self.conv2 = nn.Conv2d(c1, c2, 3, stride=2, padding=1)
-        self.attn1: nn.Module = (
-            ConvSelfAttention(c2, cfg.attention_reduction) if cfg.attention else nn.Identity()
-        )
         self.conv3 = nn.Conv2d(c2, c3, 3, padding=1)
         self.pool1 = nn.MaxPool2d(2)
-        self.attn2: nn.Module = (
-            ConvSelfAttention(c3, cfg.attention_reduction) if cfg.attention else nn.Identity()
-        )
         self.conv4 = nn.Conv2d(c3, c4, 3, padding=1)
         self.pool2 = nn.MaxPool2d(2)
+        self.late = cfg.attention_layout == "late"
+        a1, a2 = (c3, c4) if self.late else (c2, c3)
+        r = cfg.attention_reduction
+        self.attn1: nn.Module = ConvSelfAttention(a1, r) if cfg.attention else nn.Identity()
+        self.attn2: nn.Module = ConvSelfAttention(a2, r) if cfg.attention else nn.Identity()
         side = cfg.input_size // 16
         self.fc = nn.Linear(c4 * side * side, cfg.feature_dim)
         self.norm = nn.LayerNorm(cfg.feature_dim)
@@ -162,9 +174,13 @@ class Encoder(nn.Module):
 
     def trunk(self, depth: torch.Tensor) -> torch.Tensor:
         x = F.relu(self.conv1(depth))
-        x = self.attn1(F.relu(self.conv2(x)))
-        x = self.attn2(self.pool1(F.relu(self.conv3(x))))
-        x = self.pool2(F.relu(self.conv4(x)))
+        x = F.relu(self.conv2(x))
+        if self.late:
+            x = self.attn1(self.pool1(F.relu(self.conv3(x))))
+            x = self.pool2(self.attn2(F.relu(self.conv4(x))))
+        else:
+            x = self.attn2(self.pool1(F.relu(self.conv3(self.attn1(x)))))
+            x = self.pool2(F.relu(self.conv4(x)))
         return torch.tanh(self.norm(self.fc(x.flatten(1))))
 
     def forward(self, depth: torch.Tensor, state: torch.Tensor | None = None) -> torch.Tensor:

@@ -32,9 +32,11 @@ def test_attention_matches_explicit_formula():
     with torch.no_grad():
         layer.gamma.fill_(0.7)
     x = torch.randn(2, 8, 4, 4)
-    q = layer.query(x).flatten(2)  # B, d, N
-    k = layer.key(x).flatten(2)
-    v = layer.value(x).flatten(2)
+    # Q, K, V as explicit 1x1 convolutions built from the fused weights.
+    w, bias = layer.qkv.weight, layer.qkv.bias
+    d = layer.qk_dim
+    conv = lambda lo, hi: torch.nn.functional.conv2d(x, w[lo:hi, :, None, None], bias[lo:hi]).flatten(2)  # noqa: E731
+    q, k, v = conv(0, d), conv(d, 2 * d), conv(2 * d, 2 * d + 8)
     a = torch.softmax(torch.einsum("bdi,bdj->bij", q, k), dim=-1)
     rows = a.sum(-1)
     assert torch.allclose(rows, torch.ones_like(rows), atol=1e-6)

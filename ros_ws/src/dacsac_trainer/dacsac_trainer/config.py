@@ -1,0 +1,239 @@
+"""All learner hyperparameters in one dataclass tree, loadable from YAML.
+
+``TrainConfig.from_yaml(path)`` reads a nested mapping with the field names below; unknown keys
+raise ``ConfigError``. ``config/default.yaml`` spells out every default. Baselines are switches of
+the same config (``BASELINES``), not copies: apply one with ``config.with_overrides(BASELINES[name])``.
+Source of each default: [paper] the DAC-SAC paper says so, [notes] shared/NOTES.md calibration run,
+[sac] the SAC / DrQ literature default.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import asdict, dataclass, field, fields, is_dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+from dacsac_policy.networks import EncoderConfig
+
+DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[1] / "config" / "default.yaml"
+
+
+class ConfigError(ValueError):
+    """A config file or override that does not fit the dataclasses."""
+
+
+@dataclass
+class NetworkConfig:
+    """encoder: see dacsac_policy.networks.EncoderConfig (32x32 input [notes: 35 vs 14 updates/s]).
+    hidden_dim: width of the actor FC layer and the Q heads.
+    actor_shares_encoder: the actor reads the critic's encoder output, detached, instead of its own
+    encoder (halves update cost [notes]); False gives the actor its own encoder trained by the actor loss.
+    next_action_from_target_encoder: sample a' for the TD target from target-encoder features (saves one
+    encoder pass per update) instead of the online encoder's."""
+
+    encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    hidden_dim: int = 128
+    actor_shares_encoder: bool = True
+    next_action_from_target_encoder: bool = True
+
+
+@dataclass
+class SACConfig:
+    """gamma discount; tau Polyak rate of the Q heads' targets, encoder_tau of the target encoder [sac];
+    learning rates (Adam); init_alpha temperature at start; target_entropy None = -|A| (continuous,
+    [sac]) or discrete_target_entropy_ratio * log(n) (discrete); actor_update_every: actor and alpha
+    step every k critic steps; grad_clip: max grad norm (None = off)."""
+
+    gamma: float = 0.99
+    tau: float = 0.01
+    encoder_tau: float = 0.05
+    batch_size: int = 128
+    critic_lr: float = 3e-4
+    actor_lr: float = 3e-4
+    alpha_lr: float = 3e-4
+    init_alpha: float = 0.1
+    target_entropy: float | None = None
+    discrete_target_entropy_ratio: float = 0.5
+    actor_update_every: int = 1
+    grad_clip: float | None = 10.0
+
+
+@dataclass
+class TD3Config:
+    """TD3 baseline [Fujimoto et al.]: noise in normalized action units."""
+
+    policy_noise: float = 0.2
+    noise_clip: float = 0.5
+    policy_delay: int = 2
+    exploration_noise: float = 0.1
+
+
+@dataclass
+class BufferConfig:
+    """mode: "dual" (DEBP: success and failure pools [paper]) or "single" (EBP ablation).
+    success_fraction: share of each batch drawn from the success pool [notes: 25-50 %].
+    Capacities in transitions; depth is stored at network resolution as depth_dtype ("uint8" =
+    1 KiB per 32x32 frame, frames shared between consecutive transitions)."""
+
+    mode: str = "dual"
+    success_fraction: float = 0.3
+    success_capacity: int = 500_000
+    failure_capacity: int = 500_000
+    depth_dtype: str = "uint8"
+
+
+@dataclass
+class LearningConfig:
+    """delayed: no updates during an episode; at its end N = steps x update_ratio updates and a new
+    weight version [paper]. False = update every step (ablation), update_ratio updates per step.
+    warmup_steps: random actions for the first steps (data acquisition stage [paper]).
+    min_buffer: transitions needed before the first update (>= batch size)."""
+
+    delayed: bool = True
+    update_ratio: float = 0.5
+    warmup_steps: int = 1000
+    min_buffer: int = 256
+    max_updates_per_episode: int | None = None
+
+
+@dataclass
+class AugmentConfig:
+    """random_shift: DrQ random-shift augmentation of depth batches (pad pixels, replicate edges)."""
+
+    random_shift: bool = False
+    pad: int = 2
+
+
+@dataclass
+class EvalConfig:
+    """Periodic deterministic evaluation during ``dacsac train``; keep_best saves best.pt [notes]."""
+
+    every_episodes: int = 50
+    episodes: int = 20
+    keep_best: bool = True
+
+
+@dataclass
+class TrainConfig:
+    """algo: "sac" or "td3"; action_mode: "continuous" (default) or "discrete" (SAC-Discrete).
+    env: overrides for uav_sim's EnvConfig (e.g. {"max_steps": 300})."""
+
+    algo: str = "sac"
+    action_mode: str = "continuous"
+    seed: int = 0
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    sac: SACConfig = field(default_factory=SACConfig)
+    td3: TD3Config = field(default_factory=TD3Config)
+    buffer: BufferConfig = field(default_factory=BufferConfig)
+    learning: LearningConfig = field(default_factory=LearningConfig)
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    env: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        if self.algo not in ("sac", "td3"):
+            raise ConfigError(f"algo must be 'sac' or 'td3', got {self.algo!r}")
+        if self.action_mode not in ("continuous", "discrete"):
+            raise ConfigError(f"action_mode must be 'continuous' or 'discrete', got {self.action_mode!r}")
+        if self.algo == "td3" and self.action_mode == "discrete":
+            raise ConfigError("td3 needs action_mode 'continuous'")
+        if self.buffer.mode not in ("dual", "single"):
+            raise ConfigError(f"buffer.mode must be 'dual' or 'single', got {self.buffer.mode!r}")
+        if not 0.0 <= self.buffer.success_fraction <= 1.0:
+            raise ConfigError("buffer.success_fraction must be in [0, 1]")
+        if self.buffer.depth_dtype not in ("uint8", "float16"):
+            raise ConfigError("buffer.depth_dtype must be 'uint8' or 'float16'")
+        if self.learning.update_ratio < 0:
+            raise ConfigError("learning.update_ratio must be >= 0")
+        if self.sac.batch_size < 1:
+            raise ConfigError("sac.batch_size must be >= 1")
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["network"]["encoder"]["channels"] = list(d["network"]["encoder"]["channels"])
+        return d
+
+    @staticmethod
+    def from_dict(d: dict[str, Any] | None) -> TrainConfig:
+        return _build(TrainConfig, d or {}, "config")
+
+    @staticmethod
+    def from_yaml(path: str | Path) -> TrainConfig:
+        path = Path(path)
+        try:
+            data = yaml.safe_load(path.read_text())
+        except (OSError, yaml.YAMLError) as exc:
+            raise ConfigError(f"cannot read config {path}: {exc}") from exc
+        if data is not None and not isinstance(data, dict):
+            raise ConfigError(f"config {path} must be a mapping at the top level")
+        try:
+            return TrainConfig.from_dict(data)
+        except ConfigError as exc:
+            raise ConfigError(f"{path}: {exc}") from exc
+
+    def with_overrides(self, overrides: dict[str, Any]) -> TrainConfig:
+        """A copy with nested ``overrides`` merged in (same shape as the YAML)."""
+        return TrainConfig.from_dict(_merge(self.to_dict(), overrides))
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict) and k != "env":
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def _build(cls: type, data: dict[str, Any], where: str) -> Any:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where} must be a mapping, got {type(data).__name__}")
+    known = {f.name: f for f in fields(cls)}
+    unknown = sorted(set(data) - set(known))
+    if unknown:
+        raise ConfigError(f"{where}: unknown keys {unknown}; known: {sorted(known)}")
+    kwargs: dict[str, Any] = {}
+    defaults = cls()
+    for name, value in data.items():
+        current = getattr(defaults, name)
+        if is_dataclass(current):
+            kwargs[name] = _build(type(current), value or {}, f"{where}.{name}")
+        else:
+            kwargs[name] = value
+    try:
+        return cls(**kwargs)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: {exc}") from exc
+
+
+def load_config(path: str | Path | None = None, baseline: str | None = None) -> TrainConfig:
+    """Config from ``path`` (default: config/default.yaml if present, else dataclass defaults),
+    with the named baseline's switches applied."""
+    if path is not None:
+        cfg = TrainConfig.from_yaml(path)
+    elif DEFAULT_CONFIG_PATH.is_file():
+        cfg = TrainConfig.from_yaml(DEFAULT_CONFIG_PATH)
+    else:
+        cfg = TrainConfig()
+    if baseline:
+        if baseline not in BASELINES:
+            raise ConfigError(f"unknown baseline {baseline!r}; known: {sorted(BASELINES)}")
+        cfg = cfg.with_overrides(BASELINES[baseline])
+    return cfg
+
+
+# The paper's comparisons (Figs 15-19) as switches of one config.
+BASELINES: dict[str, dict[str, Any]] = {
+    "dac-sac": {},
+    "td3": {"algo": "td3"},
+    "sac-no-attention": {"network": {"encoder": {"attention": False}}},
+    "ebp": {"buffer": {"mode": "single"}},
+    "no-delay": {"learning": {"delayed": False}},
+    "discrete": {"action_mode": "discrete"},
+}

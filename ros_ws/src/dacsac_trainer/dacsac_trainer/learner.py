@@ -1,0 +1,313 @@
+"""Learner: finished episodes in, DEBP routing, delayed learning, versioned actor weights out.
+
+Shared by the in-process trainer (``dacsac train``) and ``trainer_node``. Observations are what
+``uav_sim.env.CorridorEnv`` returns: ``{"depth": (1, H, W) or (H, W) metres, "state": (cos, sin)}``
+(or a bare depth array when the encoder has state_dim 0). Transitions are any objects with
+``obs, action, reward, next_obs, terminated, truncated`` (e.g. ``assembler.Transition``); actions
+in physical units (m/s, rad/s) or a discrete index.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from dacsac_policy.preprocess import depth_to_input
+from dacsac_policy.weights import encode_weights
+
+from dacsac_trainer.buffers import DualPool, EpisodeArrays
+from dacsac_trainer.config import TrainConfig
+from dacsac_trainer.sac import SAC, actor_config_for
+from dacsac_trainer.td3 import TD3
+
+DEFAULT_ACTION_LOW = (0.5, -1.0471975511965976)  # uav_sim EnvConfig defaults: m/s, rad/s (60 deg/s)
+DEFAULT_ACTION_HIGH = (2.0, 1.0471975511965976)
+
+
+@dataclass
+class Transition:
+    """One step: obs and next_obs as the env returns them, action in physical units (or an index)."""
+
+    obs: Any
+    action: Any
+    reward: float
+    next_obs: Any
+    terminated: bool
+    truncated: bool = False
+
+
+@dataclass
+class UpdateStats:
+    """What one ``end_episode`` / ``observe_episode`` did."""
+
+    n_updates: int = 0
+    version: int = 0
+    pool: str = ""
+    pool_sizes: dict[str, int] = field(default_factory=dict)
+    seconds: float = 0.0
+    losses: dict[str, float] = field(default_factory=dict)  # means over the updates
+
+    @property
+    def updates_per_s(self) -> float:
+        return self.n_updates / self.seconds if self.seconds > 0 else 0.0
+
+
+class Learner:
+    """DAC-SAC (or a baseline) learner.
+
+    ``act(obs, deterministic)`` -> action for the env; ``add_transition`` + ``end_episode(success)``
+    or ``observe_episode(transitions, success)``; ``actor_weights()`` -> (version, safetensors bytes)
+    for ``dacsac_policy.Policy.load_weights``; ``state_dict()`` / ``load_state_dict()`` for checkpoints.
+    The weight version starts at 0 and rises by one after every batch of updates.
+    """
+
+    def __init__(
+        self,
+        config: TrainConfig,
+        action_low: Sequence[float] = DEFAULT_ACTION_LOW,
+        action_high: Sequence[float] = DEFAULT_ACTION_HIGH,
+        n_actions: int = 3,
+        max_range_m: float = 20.0,
+        seed: int | None = None,
+    ) -> None:
+        self.config = config
+        self.max_range_m = float(max_range_m)
+        self.seed = config.seed if seed is None else int(seed)
+        torch.manual_seed(self.seed)  # network initialisation
+        self.gen = torch.Generator().manual_seed(self.seed)
+        self.rng = np.random.default_rng(self.seed)
+        self.discrete = config.action_mode == "discrete"
+        kind = "categorical" if self.discrete else ("deterministic" if config.algo == "td3" else "gaussian")
+        self.actor_config = actor_config_for(config, action_low, action_high, n_actions, kind)
+        agent_cls = TD3 if config.algo == "td3" else SAC
+        self.agent: SAC | TD3 = agent_cls(config, self.actor_config, self.gen)
+        enc = self.actor_config.encoder
+        self.input_size = enc.input_size
+        self.state_dim = enc.state_dim
+        b = config.buffer
+        self.pool = DualPool(
+            b.mode,
+            b.success_fraction,
+            b.success_capacity,
+            b.failure_capacity,
+            (1, enc.input_size, enc.input_size),
+            enc.state_dim,
+            1 if self.discrete else len(self.actor_config.action_low),
+            b.depth_dtype,
+        )
+        self.version = 0
+        self.total_steps = 0
+        self.total_updates = 0
+        self.episodes = 0
+        self._credit = 0.0  # fractional updates carried between episodes / steps
+        self._current: list[Any] = []
+
+    @classmethod
+    def from_env(cls, env: Any, config: TrainConfig, seed: int | None = None) -> Learner:
+        """Take action bounds and max range from a CorridorEnv-like env."""
+        space = env.action_space
+        max_range = float(getattr(getattr(env, "config", None), "max_range", 20.0))
+        if hasattr(space, "n"):
+            return cls(config, n_actions=int(space.n), max_range_m=max_range, seed=seed)
+        return cls(config, space.low, space.high, max_range_m=max_range, seed=seed)
+
+    # observations ------------------------------------------------------------------------------
+    def _split_obs(self, obs: Any) -> tuple[np.ndarray, np.ndarray]:
+        if isinstance(obs, dict):
+            depth, state = obs["depth"], obs.get("state")
+        else:
+            depth, state = obs, None
+        x = depth_to_input(np.asarray(depth), self.input_size, self.max_range_m)
+        if self.state_dim:
+            if state is None:
+                raise ValueError("observation has no 'state' but the encoder expects one")
+            s = np.asarray(state, dtype=np.float32).reshape(self.state_dim)
+        else:
+            s = np.zeros(0, dtype=np.float32)
+        return x, s
+
+    def act(self, obs: Any, deterministic: bool = False) -> np.ndarray | int:
+        """Action for one observation; uniform random during the first ``warmup_steps`` unless
+        deterministic."""
+        if not deterministic and self.total_steps + len(self._current) < self.config.learning.warmup_steps:
+            return self.random_action()
+        x, s = self._split_obs(obs)
+        st = torch.from_numpy(s)[None] if self.state_dim else None
+        return self.agent.act(torch.from_numpy(x)[None], st, deterministic)
+
+    def random_action(self) -> np.ndarray | int:
+        if self.discrete:
+            return int(self.rng.integers(self.actor_config.n_actions))
+        lo, hi = np.array(self.actor_config.action_low), np.array(self.actor_config.action_high)
+        return self.rng.uniform(lo, hi).astype(np.float32)
+
+    # episodes ----------------------------------------------------------------------------------
+    def add_transition(self, transition: Any) -> UpdateStats:
+        """Record one step. With delayed learning nothing is updated here; without it (ablation)
+        ``update_ratio`` updates run now on the pools of earlier episodes."""
+        self._current.append(transition)
+        if self.config.learning.delayed:
+            return UpdateStats(version=self.version)
+        return self._run_updates(1)
+
+    def end_episode(self, success: bool) -> UpdateStats:
+        """Route the recorded episode to the success or failure pool and, with delayed learning, run
+        N = steps x update_ratio updates; the version rises if any update ran."""
+        episode, self._current = self._current, []
+        pool = self._store(episode, success)
+        self.total_steps += len(episode)
+        self.episodes += 1
+        stats = (
+            self._run_updates(len(episode))
+            if self.config.learning.delayed
+            else UpdateStats(version=self.version)
+        )
+        stats.pool = pool
+        stats.pool_sizes = self.pool.sizes()
+        return stats
+
+    def observe_episode(self, transitions: Iterable[Any], success: bool) -> UpdateStats:
+        """A whole finished episode at once (what trainer_node gets from the assembler)."""
+        if self._current:
+            raise RuntimeError("observe_episode called while add_transition has an episode open")
+        if self.config.learning.delayed:
+            self._current = list(transitions)
+            return self.end_episode(success)
+        n = 0
+        agg = UpdateStats(version=self.version)
+        for t in transitions:
+            s = self.add_transition(t)
+            n += s.n_updates
+            agg.seconds += s.seconds
+        out = self.end_episode(success)
+        out.n_updates, out.seconds = n, agg.seconds
+        return out
+
+    def _store(self, episode: list[Any], success: bool) -> str:
+        if not episode:
+            return ""
+        ep = self._episode_arrays(episode)
+        return self.pool.add(ep, success)
+
+    def _episode_arrays(self, episode: list[Any]) -> EpisodeArrays:
+        depths, states, actions, rewards, terms, valid = [], [], [], [], [], []
+        prev_next: Any = None
+        for i, t in enumerate(episode):
+            if i > 0 and not _same_obs(t.obs, prev_next):  # a gap: end the chain with its next frame
+                x, s = self._split_obs(prev_next)
+                depths.append(x)
+                states.append(s)
+                actions.append(np.zeros(actions[-1].shape, np.float32))
+                rewards.append(0.0)
+                terms.append(False)
+                valid.append(False)
+            x, s = self._split_obs(t.obs)
+            depths.append(x)
+            states.append(s)
+            actions.append(np.asarray(t.action, dtype=np.float32).reshape(-1))
+            rewards.append(float(t.reward))
+            terms.append(bool(t.terminated))
+            valid.append(True)
+            prev_next = t.next_obs
+        x, s = self._split_obs(prev_next)
+        depths.append(x)
+        states.append(s)
+        actions.append(np.zeros(actions[-1].shape, np.float32))
+        rewards.append(0.0)
+        terms.append(False)
+        valid.append(False)
+        return EpisodeArrays(
+            depth=np.stack(depths),
+            state=np.stack(states),
+            action=np.stack(actions),
+            reward=np.asarray(rewards, np.float32),
+            terminated=np.asarray(terms, bool),
+            valid=np.asarray(valid, bool),
+        )
+
+    # updates -----------------------------------------------------------------------------------
+    def ready(self) -> bool:
+        return len(self.pool) >= max(self.config.learning.min_buffer, 1)
+
+    def _run_updates(self, steps: int) -> UpdateStats:
+        self._credit += steps * self.config.learning.update_ratio
+        n = int(self._credit)
+        cap = self.config.learning.max_updates_per_episode
+        if cap is not None:
+            n = min(n, cap)
+        if not self.ready():
+            n = 0
+        self._credit -= int(self._credit)  # drop whole updates that were not run
+        stats = UpdateStats(version=self.version)
+        if n == 0:
+            return stats
+        t0 = time.perf_counter()
+        sums: dict[str, float] = {}
+        counts: dict[str, int] = {}
+        for _ in range(n):
+            batch = self.pool.sample(self.config.sac.batch_size, self.rng)
+            for k, v in self.agent.update(batch).items():
+                sums[k] = sums.get(k, 0.0) + v
+                counts[k] = counts.get(k, 0) + 1
+        self.total_updates += n
+        self.version += 1
+        stats.n_updates = n
+        stats.version = self.version
+        stats.seconds = time.perf_counter() - t0
+        stats.losses = {k: sums[k] / counts[k] for k in sums}
+        return stats
+
+    # weights and state -------------------------------------------------------------------------
+    def actor_weights(self) -> tuple[int, bytes]:
+        """(version, payload) with the actor's own self-contained state_dict and ActorConfig."""
+        meta = {
+            "version": self.version,
+            "config": self.actor_config.to_dict(),
+            "max_range_m": self.max_range_m,
+        }
+        return self.version, encode_weights(self.agent.actor.state_dict(), meta)
+
+    def state_dict(self, include_buffers: bool = True) -> dict[str, Any]:
+        return {
+            "config": self.config.to_dict(),
+            "actor_config": self.actor_config.to_dict(),
+            "max_range_m": self.max_range_m,
+            "agent": self.agent.state_dict(),
+            "counters": {
+                "version": self.version,
+                "total_steps": self.total_steps,
+                "total_updates": self.total_updates,
+                "episodes": self.episodes,
+                "credit": self._credit,
+                "seed": self.seed,
+            },
+            "rng": {"torch": self.gen.get_state(), "numpy": self.rng.bit_generator.state},
+            "buffers": self.pool.state_dict() if include_buffers else None,
+        }
+
+    def load_state_dict(self, d: dict[str, Any]) -> None:
+        if d["actor_config"] != self.actor_config.to_dict():
+            raise ValueError("checkpoint was made for a different actor config")
+        self.agent.load_state_dict(d["agent"])
+        c = d["counters"]
+        self.version, self.total_steps = int(c["version"]), int(c["total_steps"])
+        self.total_updates, self.episodes = int(c["total_updates"]), int(c["episodes"])
+        self._credit = float(c["credit"])
+        self.gen.set_state(d["rng"]["torch"])
+        self.rng.bit_generator.state = d["rng"]["numpy"]
+        if d.get("buffers") is not None:
+            self.pool.load_state_dict(d["buffers"])
+        self._current = []
+
+
+def _same_obs(a: Any, b: Any) -> bool:
+    """True when two observations are the same object or hold equal arrays."""
+    if a is b:
+        return True
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(np.array_equal(np.asarray(a[k]), np.asarray(b[k])) for k in a)
+    return np.array_equal(np.asarray(a), np.asarray(b))

@@ -1,0 +1,111 @@
+"""Learner: delayed learning, routing, version, weights payload, SAC-Discrete, TD3, baselines."""
+
+import numpy as np
+import pytest
+import torch
+from dacsac_policy.policy import Policy
+from dacsac_trainer.config import BASELINES, ConfigError, TrainConfig, load_config
+from dacsac_trainer.learner import Learner
+from dacsac_trainer.train import run_episode
+from toy_env import ToyCorridor, small_overrides
+
+
+def _params(learner: Learner) -> list[torch.Tensor]:
+    return [p.detach().clone() for p in learner.agent.critic.parameters()] + [
+        p.detach().clone() for p in learner.agent.actor.parameters()
+    ]
+
+
+def _fill(learner: Learner, env: ToyCorridor, episodes: int, seed: int = 0) -> None:
+    """At least ``episodes`` episodes, and more until the pools hold enough for an update."""
+    i = 0
+    while i < episodes or (not learner.ready() and i < 200):
+        res = run_episode(env, lambda o: learner.act(o), seed=seed + i)
+        learner.observe_episode(res.transitions, res.success)
+        i += 1
+
+
+def test_delayed_learning_makes_no_updates_mid_episode(small_config):
+    env = ToyCorridor()
+    learner = Learner.from_env(env, small_config)
+    _fill(learner, env, 8)
+    assert learner.ready() and learner.total_updates > 0
+    before, updates, version = _params(learner), learner.total_updates, learner.version
+    res = run_episode(env, lambda o: learner.act(o), seed=99)
+    for t in res.transitions:
+        stats = learner.add_transition(t)
+        assert stats.n_updates == 0 and learner.total_updates == updates and learner.version == version
+    for a, b in zip(before, _params(learner), strict=True):
+        assert torch.equal(a, b)
+    stats = learner.end_episode(res.success)
+    expected = int(len(res.transitions) * small_config.learning.update_ratio + learner._credit + 1e-9)
+    assert stats.n_updates in (expected, expected - 1) and stats.n_updates > 0
+    assert learner.version == version + 1 and stats.version == version + 1
+    assert not all(torch.equal(a, b) for a, b in zip(before, _params(learner), strict=True))
+
+
+def test_no_delay_ablation_updates_every_step(small_config):
+    cfg = small_config.with_overrides(BASELINES["no-delay"]).with_overrides(
+        {"learning": {"update_ratio": 1.0}}
+    )
+    env = ToyCorridor()
+    learner = Learner.from_env(env, cfg)
+    _fill(learner, env, 8)
+    res = run_episode(env, lambda o: learner.act(o), seed=50)
+    counts = [learner.add_transition(t).n_updates for t in res.transitions]
+    assert all(c == 1 for c in counts), counts
+    assert learner.end_episode(res.success).n_updates == 0
+
+
+def test_routing_to_pools_and_weights_payload(small_config):
+    env = ToyCorridor()
+    learner = Learner.from_env(env, small_config)
+    res_s = None
+    for seed in range(200):
+        res = run_episode(env, lambda o: learner.act(o), seed=seed)
+        if res.success:
+            res_s = res
+            break
+    assert res_s is not None
+    assert learner.observe_episode(res_s.transitions, True).pool == "success"
+    res_f = run_episode(env, lambda o: learner.act(o), seed=1000)
+    assert learner.observe_episode(res_f.transitions, False).pool == "failure"
+    sizes = learner.pool.sizes()
+    assert sizes == {"success": len(res_s.transitions), "failure": len(res_f.transitions)}
+    version, payload = learner.actor_weights()
+    policy = Policy.from_weights(payload)
+    assert policy.version == version
+    obs, _ = env.reset(seed=3)
+    np.testing.assert_allclose(
+        policy.act(obs["depth"], obs["state"]), learner.act(obs, deterministic=True), rtol=1e-5, atol=1e-6
+    )
+
+
+@pytest.mark.parametrize("baseline", ["td3", "sac-no-attention", "ebp", "discrete"])
+def test_baselines_run_updates(baseline):
+    cfg = TrainConfig().with_overrides(small_overrides()).with_overrides(BASELINES[baseline])
+    env = ToyCorridor(discrete=cfg.action_mode == "discrete")
+    learner = Learner.from_env(env, cfg)
+    _fill(learner, env, 6)
+    res = run_episode(env, lambda o: learner.act(o), seed=500)
+    assert learner.observe_episode(res.transitions, res.success).n_updates > 0
+    assert all(np.isfinite(p.detach().numpy()).all() for p in learner.agent.critic.parameters())
+    a = learner.act(env.reset(seed=1)[0], deterministic=True)
+    if cfg.action_mode == "discrete":
+        assert isinstance(a, int)
+    else:
+        assert a.shape == (2,)
+
+
+def test_config_yaml_and_errors(tmp_path):
+    cfg = load_config()
+    assert cfg == TrainConfig()  # default.yaml spells out the dataclass defaults
+    p = tmp_path / "c.yaml"
+    p.write_text("sac: {batch_size: 64}\nnetwork: {encoder: {channels: [4, 8, 8, 8]}}\n")
+    c = TrainConfig.from_yaml(p)
+    assert c.sac.batch_size == 64 and c.network.encoder.channels == (4, 8, 8, 8)
+    p.write_text("sac: {bach_size: 64}\n")
+    with pytest.raises(ConfigError, match="bach_size"):
+        TrainConfig.from_yaml(p)
+    with pytest.raises(ConfigError):
+        TrainConfig().with_overrides({"algo": "ppo"})
