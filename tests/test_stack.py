@@ -128,3 +128,72 @@ def test_ros_train_help_runs() -> None:
         pytest.skip("ros-train is not registered in cli.py yet")
     assert out.returncode == 0, out.stderr
     assert "--num-sims" in out.stdout
+
+
+def _wait_for(predicate, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.2)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def _progress(out: Path) -> list[dict]:
+    import json
+
+    path = out / "progress.jsonl"
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+@pytest.mark.ros
+def test_ros_train_ctrl_c_checkpoints_reaps_and_resumes(repo_root: Path, tmp_path: Path,
+                                                        ros_env: dict[str, str]) -> None:
+    """Ctrl-C mid-run: the trainer saves its checkpoint, every child is reaped; --resume continues."""
+    import json
+
+    from dacsac_trainer.checkpoint import load_learner
+
+    cfg = repo_root / "ros_ws/src/dacsac_trainer/config/ros_test.yaml"
+    out = tmp_path / "run"
+    base = ["dacsac", "ros-train", "--config", str(cfg), "--out", str(out), "--no-progress"]
+    proc = subprocess.Popen([*base, "--episodes", "200", "--eval-rounds", "0"], env=ros_env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        _wait_for(lambda: any(p.get("episode", 0) >= 2 for p in _progress(out)) or proc.poll() is not None,
+                  120, "two trained episodes")
+        assert proc.poll() is None, proc.communicate()[0][-3000:]
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGINT)  # what Ctrl-C delivers to the foreground process
+        output = proc.communicate(timeout=90)[0]
+        took = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, output[-3000:]
+    assert took < 60, f"shutdown took {took:.0f} s"
+    assert "stopped by SIGINT" in output
+    pids = json.loads((out / "logs" / "pids.json").read_text())
+    assert set(pids) == {"sim0", "policy0", "trainer"}
+    time.sleep(0.3)
+    assert [name for name, pid in pids.items() if _alive(pid)] == [], "children left running"
+    learner, extra = load_learner(out / "checkpoint.pt")
+    done = int(extra["episode"])
+    assert done >= 2 and learner.version >= 1
+    assert "shutdown requested: saving the final checkpoint" in (out / "logs" / "trainer.log").read_text()
+
+    # Resume: the budget counts the episodes already learned.
+    result = subprocess.run([*base, "--episodes", str(done + 2), "--resume", "--eval-rounds", "1"],
+                            env=ros_env, capture_output=True, text=True, timeout=180)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    summary = json.loads((out / "trainer_summary.json").read_text())
+    assert summary["episodes"] == done + 2
+    rows = (out / "progress.csv").read_text().splitlines()[1:]
+    assert [int(r.split(",")[0]) for r in rows] == list(range(1, done + 3))
+    _, extra2 = load_learner(out / "checkpoint.pt")
+    assert extra2["episode"] == done + 2 and len(extra2["rewards"]) == done + 2
+    report = json.loads((out / "report.json").read_text())
+    assert report["checkpoint"] == str(out / "checkpoint.pt")
