@@ -68,7 +68,9 @@ def run_episode(
         if terminated or truncated:
             outcome = str(info.get("outcome", "arrived" if terminated else "max_steps"))
             break
-    traj = env.trajectory() if hasattr(env, "trajectory") else None
+    traj = getattr(env, "trajectory", None)  # CorridorEnv: (N, 2) xy property; may be a method elsewhere
+    if callable(traj):
+        traj = traj()
     return EpisodeResult(transitions, outcome, total, traj)
 
 

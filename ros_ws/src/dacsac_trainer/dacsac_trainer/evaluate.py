@@ -1,0 +1,180 @@
+"""Evaluate a checkpoint: deterministic flights over T rounds (default 100, 200, 500) on a world.
+
+Each round has its own seed (``--seed`` + round index, rounds of one T block distinct from the next).
+Reports the success rate delta = S / T (eq. 9), the outcome breakdown (arrived, collision,
+max_steps = timeout, height_overrun), the mean reward and, when uav_sim.topview is available, a
+top view with every trajectory. ``--suite paper`` runs the layout of the paper's Tables III
+(env1, env2 12345), IV (env2 orders 53412, 45231, 23145, 32541 with the eq. 10 average) and V (env3).
+Writes results.json and results.md to ``--out`` (and ``--json PATH`` if given).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from dacsac_policy.policy import Policy
+from dacsac_policy.weights import WeightsError
+
+from dacsac_trainer.checkpoint import read_checkpoint
+from dacsac_trainer.config import TrainConfig
+from dacsac_trainer.train import make_env, run_episode
+
+OUTCOMES = ("arrived", "collision", "max_steps", "height_overrun")
+PAPER_SUITE: list[tuple[str, str, str | None]] = [  # (table, world, order)
+    ("III", "env1", None),
+    ("III", "env2", "12345"),
+    ("IV", "env2", "53412"),
+    ("IV", "env2", "45231"),
+    ("IV", "env2", "23145"),
+    ("IV", "env2", "32541"),
+    ("V", "env3", None),
+]
+
+
+def fly(policy: Policy, env: Any, rounds: int, seed: int) -> dict[str, Any]:
+    """``rounds`` deterministic episodes, seeds seed .. seed + rounds - 1."""
+
+    def act(obs: Any) -> Any:
+        if isinstance(obs, dict):
+            return policy.act(obs["depth"], obs.get("state"), deterministic=True)
+        return policy.act(obs, None, deterministic=True)
+
+    results = [run_episode(env, act, seed=seed + i, keep_transitions=False) for i in range(rounds)]
+    counts = Counter(r.outcome for r in results)
+    return {
+        "rounds": rounds,
+        "successes": counts.get("arrived", 0),
+        "success_rate": counts.get("arrived", 0) / rounds if rounds else 0.0,
+        "outcomes": {o: counts.get(o, 0) for o in sorted(set(OUTCOMES) | set(counts))},
+        "mean_reward": float(np.mean([r.reward for r in results])) if results else 0.0,
+        "_trajectories": [r.trajectory for r in results],
+        "_outcomes": [r.outcome for r in results],
+    }
+
+
+def evaluate_world(
+    policy: Policy,
+    cfg: TrainConfig,
+    world: str,
+    order: str | None,
+    rounds: list[int],
+    seed: int,
+    out: Path | None,
+) -> dict[str, Any]:
+    """All round counts on one world; the top view shows the largest block's trajectories."""
+    env = make_env(cfg, world, order, seed)
+    blocks = []
+    for i, t in enumerate(rounds):
+        res = fly(policy, env, t, seed + 1_000_000 * (i + 1))
+        blocks.append(res)
+    label = f"{world}" + (f"_{order}" if order else "")
+    entry: dict[str, Any] = {
+        "world": world,
+        "order": order,
+        "blocks": [{k: v for k, v in b.items() if not k.startswith("_")} for b in blocks],
+        "average_success_rate": float(np.mean([b["success_rate"] for b in blocks]))
+        if blocks
+        else 0.0,  # eq. 10
+    }
+    if out is not None and blocks:
+        try:
+            from uav_sim.topview import save_topview
+
+            big = max(blocks, key=lambda b: b["rounds"])
+            trajs = [t for t in big["_trajectories"] if t is not None]
+            if trajs:
+                png = save_topview(
+                    env.world, out / f"topview_{label}.png", trajs, big["_outcomes"][: len(trajs)],
+                    title=f"{label}: {big['successes']}/{big['rounds']} arrived",
+                )  # fmt: skip
+                entry["topview"] = str(png)
+        except ImportError:
+            pass
+    env.close()
+    return entry
+
+
+def to_markdown(report: dict[str, Any]) -> str:
+    lines = [f"# Evaluation of `{report['checkpoint']}`", ""]
+    cols = ["table", "world", "order", "rounds", "success rate", "arrived", "collision", "timeout", "height"]
+    lines += ["| " + " | ".join([*cols, "mean reward"]) + " |"]
+    lines += ["|---|---|---|---|---|---|---|---|---|---|"]
+    for e in report["results"]:
+        for b in e["blocks"]:
+            o = b["outcomes"]
+            lines.append(
+                f"| {e.get('table', '')} | {e['world']} | {e['order'] or ''} | {b['rounds']} | "
+                f"{b['success_rate']:.3f} | {o.get('arrived', 0)} | {o.get('collision', 0)} | "
+                f"{o.get('max_steps', 0)} | {o.get('height_overrun', 0)} | {b['mean_reward']:.1f} |"
+            )
+        lines.append(
+            f"| {e.get('table', '')} | {e['world']} | {e['order'] or ''} | average (eq. 10) | "
+            f"{e['average_success_rate']:.4f} | | | | | |"
+        )
+    for e in report["results"]:
+        if "topview" in e:
+            lines += ["", f"![{e['world']} {e['order'] or ''}]({Path(e['topview']).name})"]
+    return "\n".join(lines) + "\n"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("checkpoint", type=Path, help="checkpoint .pt (or actor .safetensors)")
+    parser.add_argument("--world", default="env1", help="world name or YAML (default env1)")
+    parser.add_argument("--order", default=None, help="obstacle order, e.g. 12345")
+    parser.add_argument("--rounds", type=int, nargs="+", default=[100, 200, 500], help="round counts T")
+    parser.add_argument("--suite", choices=["paper"], help="run the paper's Tables III-V layout")
+    parser.add_argument("--seed", type=int, default=20_000, help="first round seed (default 20000)")
+    parser.add_argument("--out", type=Path, default=Path("runs/eval"), help="output directory")
+    parser.add_argument("--json", type=Path, help="also write the JSON report here")
+    parser.add_argument(
+        "--config", type=Path, help="config for the env overrides (default: the checkpoint's)"
+    )
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+
+
+def _config_for(checkpoint: Path, config: Path | None) -> TrainConfig:
+    if config is not None:
+        return TrainConfig.from_yaml(config)
+    if checkpoint.suffix == ".pt":
+        return TrainConfig.from_dict(read_checkpoint(checkpoint)["learner"]["config"])
+    return TrainConfig()
+
+
+def main(args: argparse.Namespace) -> int:
+    torch.set_num_threads(max(1, args.threads))
+    try:
+        policy = Policy.from_checkpoint(args.checkpoint)
+    except WeightsError as exc:
+        print(f"error: {exc}")
+        return 1
+    cfg = _config_for(args.checkpoint, args.config)
+    cfg = cfg.with_overrides(
+        {"action_mode": "discrete" if policy.config.kind == "categorical" else "continuous"}
+    )
+    args.out.mkdir(parents=True, exist_ok=True)
+    plan = PAPER_SUITE if args.suite == "paper" else [("", args.world, args.order)]
+    results = []
+    for table, world, order in plan:
+        entry = evaluate_world(policy, cfg, world, order, list(args.rounds), args.seed, args.out)
+        entry["table"] = table
+        results.append(entry)
+        for b in entry["blocks"]:
+            print(
+                f"{table:>3} {world:>6} {order or '':>5} T={b['rounds']:<4} success {b['success_rate']:.3f} "
+                f"outcomes {b['outcomes']} mean reward {b['mean_reward']:.1f}"
+            )
+        print(f"{table:>3} {world:>6} {order or '':>5} average (eq. 10) {entry['average_success_rate']:.4f}")
+    report = {"checkpoint": str(args.checkpoint), "weights_version": policy.version, "results": results}
+    text = json.dumps(report, indent=2)
+    (args.out / "results.json").write_text(text + "\n")
+    (args.out / "results.md").write_text(to_markdown(report))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(text + "\n")
+    return 0
