@@ -197,3 +197,5 @@ def test_ros_train_ctrl_c_checkpoints_reaps_and_resumes(repo_root: Path, tmp_pat
     assert extra2["episode"] == done + 2 and len(extra2["rewards"]) == done + 2
     report = json.loads((out / "report.json").read_text())
     assert report["checkpoint"] == str(out / "checkpoint.pt")
+    assert report["evaluation"]["rounds"] == 1, report.get("evaluation_error")
+    assert "## Evaluation: final checkpoint" in (out / "report.md").read_text()

@@ -300,7 +300,9 @@ def test_trainer_node_trains_over_three_processes_and_survives_bad_input(
     assert rec["sent"]["images"] >= 1, probe_log
     _check_actions_follow_pushes(rec, learned)
 
-    # The shutdown checkpoint loads for evaluation.
+    # Periodic evaluation (every 2 episodes in this config) kept a best.pt; the final checkpoint loads
+    # in the evaluation.
+    assert (out / "best.pt").is_file() and "evaluation after episode 2" in trainer_log
     _check_checkpoint_evaluates(out / "checkpoint.pt", tmp_path)
 
 
@@ -333,16 +335,22 @@ def _check_actions_follow_pushes(rec: dict, learned: list[dict]) -> None:
 
 
 def _check_checkpoint_evaluates(checkpoint: Path, tmp_path: Path) -> None:
-    """``dacsac eval`` (the trainer package's evaluation) runs on the checkpoint."""
+    """``dacsac eval`` (the trainer package's evaluation, through its own argument parser) flies it."""
+    import argparse
+
+    from dacsac_trainer import evaluate
     from dacsac_trainer.checkpoint import load_learner
 
     learner, extra = load_learner(checkpoint)
     assert learner.version >= 4 and extra["episode"] == 4
+    parser = argparse.ArgumentParser()
+    evaluate.add_arguments(parser)
+    rest = ["--rounds", "2", "--out", str(tmp_path / "eval")]
     try:
-        import dacsac_trainer.evaluate  # noqa: F401
-    except ImportError:
-        pytest.skip("dacsac_trainer.evaluate is not there yet; the checkpoint loads with load_learner")
-    out = subprocess.run([sys.executable, "-m", "dacsac_trainer.cli", "eval", "--checkpoint", str(checkpoint),
-                          "--episodes", "2", "--out", str(tmp_path / "eval")],
-                         capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+        args = parser.parse_args([str(checkpoint), *rest])
+    except SystemExit:  # the checkpoint given as an option instead of a positional argument
+        args = parser.parse_args(["--checkpoint", str(checkpoint), *rest])
+    assert evaluate.main(args) == 0
+    report = json.loads((tmp_path / "eval" / "results.json").read_text())
+    assert report["weights_version"] == learner.version
+    assert report["results"][0]["blocks"][0]["rounds"] == 2

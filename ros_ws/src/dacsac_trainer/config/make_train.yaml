@@ -18,10 +18,8 @@
 /**/sim_node:
   ros__parameters:
     mode: lockstep
-    renderer: analytic
-    image_width: 32           # the network input side: no resampling between sim and learner
-    image_height: 32
-    max_range: 20.0
+    renderer: analytic        # image size, range, period and max_steps as uav_sim EnvConfig (what the
+    max_range: 20.0           # evaluation flies); a learner config's env section overrides them
     control_period: 0.25
     max_steps: 400
     republish_timeout: 2.0    # lockstep: resend an unanswered observation after this (s, wall clock)

@@ -12,3 +12,6 @@ env:
   max_steps: 12
   image_width: 32
   image_height: 32
+eval:
+  every_episodes: 2           # exercise the periodic evaluation and best.pt
+  episodes: 1

@@ -553,12 +553,18 @@ def write_report(opts: StackOptions, result: StackResult) -> dict[str, Any]:
     report["checkpoint"] = str(checkpoint) if checkpoint else None
     curve = out / "reward_curve.png"
     report["reward_curve"] = str(curve) if curve.exists() else None
+    best = out / "best.pt"
+    report["best_checkpoint"] = str(best) if best.is_file() else None
     if checkpoint is not None and opts.report and opts.eval_rounds > 0:
-        try:
-            report["evaluation"] = evaluate_checkpoint(checkpoint, opts.eval_world, opts.eval_rounds,
-                                                       opts.seed, out)
-        except Exception as exc:  # the training result stands even if the evaluation cannot run
-            report["evaluation_error"] = f"{type(exc).__name__}: {exc}"
+        for key, path in (("evaluation", checkpoint), ("evaluation_best", best if best.is_file() else None)):
+            if path is None:
+                continue
+            print(f"ros-train: evaluating {path.name} on {opts.eval_world}, {opts.eval_rounds} rounds",
+                  file=sys.stderr)
+            try:
+                report[key] = evaluate_checkpoint(path, opts.eval_world, opts.eval_rounds, opts.seed, out)
+            except Exception as exc:  # the training result stands even if the evaluation cannot run
+                report[f"{key}_error"] = f"{type(exc).__name__}: {exc}"
     (out / "report.json").write_text(json.dumps(report, indent=2, default=str) + "\n")
     (out / "report.md").write_text(report_markdown(report))
     return report
@@ -573,31 +579,53 @@ def find_checkpoint(out: Path) -> Path | None:
 
 
 def evaluate_checkpoint(checkpoint: Path, world: str, rounds: int, seed: int, out: Path) -> dict[str, Any]:
-    """Run the trainer package's evaluation in this process (``dacsac eval`` without the CLI)."""
-    from dacsac_trainer import evaluate  # deferred: torch and the simulator load only when needed
+    """``dacsac eval`` in this process: deterministic flights of the checkpoint's actor, seeded rounds."""
+    import torch  # deferred: torch and the simulator load only when needed
+    from dacsac_policy.policy import Policy
 
-    return evaluate.evaluate_for_report(checkpoint=checkpoint, world=world, rounds=rounds, seed=seed,
-                                        out_dir=out)
+    from dacsac_trainer import evaluate
+    from dacsac_trainer.checkpoint import read_checkpoint
+    from dacsac_trainer.config import TrainConfig
+
+    torch.set_num_threads(1)
+    policy = Policy.from_checkpoint(checkpoint)
+    cfg = TrainConfig.from_dict(read_checkpoint(checkpoint)["learner"]["config"])
+    eval_dir = out / f"eval_{checkpoint.stem}"
+    eval_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.monotonic()
+    entry = evaluate.evaluate_world(policy, cfg, world, None, [int(rounds)], 20_000 + int(seed), eval_dir)
+    entry["table"] = "III" if world in ("env1", "env2") else ""
+    report = {"checkpoint": str(checkpoint), "weights_version": policy.version, "results": [entry]}
+    (eval_dir / "results.json").write_text(json.dumps(report, indent=2, default=str) + "\n")
+    table = evaluate.to_markdown(report)
+    (eval_dir / "results.md").write_text(table)
+    block = entry["blocks"][0]
+    return {"checkpoint": str(checkpoint), "world": world, "rounds": block["rounds"],
+            "success_rate": block["success_rate"], "outcomes": block["outcomes"],
+            "mean_reward": round(float(block["mean_reward"]), 2), "weights_version": policy.version,
+            "topview": entry.get("topview"), "seconds": round(time.monotonic() - t0, 1),
+            "table_markdown": table}
 
 
 def report_markdown(report: dict[str, Any]) -> str:
     lines = ["# dacsac ros-train report", ""]
-    for key in ("reason", "wall_s", "world", "num_sims", "episodes_budget", "checkpoint", "reward_curve"):
+    for key in ("reason", "wall_s", "world", "num_sims", "episodes_budget", "checkpoint", "best_checkpoint",
+                "reward_curve"):
         lines.append(f"- {key}: {report.get(key)}")
     prog = report.get("last_progress") or {}
     if prog:
         lines.append(f"- last progress: {json.dumps(prog)}")
-    ev = report.get("evaluation")
-    if isinstance(ev, dict):
-        lines += ["", "## Evaluation", ""]
-        table = ev.get("table_markdown")
-        if table:
-            lines.append(str(table))
-        else:
-            lines += ["| metric | value |", "|---|---|"]
-            lines += [f"| {k} | {v} |" for k, v in ev.items() if not isinstance(v, dict | list)]
-    if report.get("evaluation_error"):
-        lines += ["", f"Evaluation failed: {report['evaluation_error']}"]
+    titles = (("evaluation", "final checkpoint"), ("evaluation_best", "best.pt (best periodic evaluation)"))
+    for key, title in titles:
+        ev = report.get(key)
+        if isinstance(ev, dict):
+            lines += ["", f"## Evaluation: {title}", "",
+                      f"{ev['world']}, {ev['rounds']} deterministic rounds: success rate "
+                      f"{ev['success_rate']:.3f}, outcomes {ev['outcomes']}, "
+                      f"mean reward {ev['mean_reward']}, weights v{ev['weights_version']}",
+                      "", str(ev.get("table_markdown", "")).replace("# Evaluation of", "### Evaluation of")]
+        if report.get(f"{key}_error"):
+            lines += ["", f"Evaluation of the {title} failed: {report[f'{key}_error']}"]
     return "\n".join(lines) + "\n"
 
 
@@ -648,8 +676,9 @@ def main(args: argparse.Namespace) -> int:
     print(f"ros-train: {result.reason} after {result.wall_s:.0f} s", file=sys.stderr)
     report = write_report(opts, result)
     print((result.out_dir / "report.md").read_text())
-    if report.get("evaluation_error"):
-        print(f"ros-train: evaluation failed: {report['evaluation_error']}", file=sys.stderr)
+    for key in ("evaluation_error", "evaluation_best_error"):
+        if report.get(key):
+            print(f"ros-train: {key.replace('_', ' ')}: {report[key]}", file=sys.stderr)
     return result.returncode
 
 

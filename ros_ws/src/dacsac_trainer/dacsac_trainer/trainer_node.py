@@ -94,6 +94,8 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "success_window": (20, "episodes in the moving success rate and mean reward"),
     "warn_period_s": (5.0, "seconds between repeats of one warning"),
     "plot": (True, "draw reward_curve.png at checkpoints and at the end"),
+    "evaluate": (True, "periodic deterministic evaluation in this process (learner config eval: every "
+                 "N episodes, best.pt); the simulators wait meanwhile"),
     "tensorboard": (True, "write TensorBoard scalars to checkpoint_dir/tb (as dacsac train does)"),
 }
 
@@ -141,7 +143,8 @@ class SimLink:
     policy_version: int | None = None
     pushed_version: int | None = None
     first_reset: bool = True
-    counted: bool = False  # the episode this reset starts is already counted in episodes_started
+    counted: bool = False
+    size_checked: bool = False  # the episode this reset starts is already counted in episodes_started
     episode_started: float = 0.0
 
     @property
@@ -178,6 +181,11 @@ class TrainerNode(Node):
         if self.learner.discrete:
             raise ValueError("trainer_node learns continuous actions only (config action_mode: continuous)")
         self._job_episode: FinishedEpisode | None = None
+        self._eval_env: Any = None
+        extra = getattr(self, "_resumed_extra", {}) or {}
+        self.best_success = float(extra.get("best_success", -1.0))
+        self.evaluations: list[dict[str, Any]] = list(extra.get("evaluations", []))
+        self._expected_size = self._env_image_size()
         self.episodes_started = self.episodes_done
         self.budget = int(self.p["episodes"])
         self.history: list[dict[str, Any]] = self._load_history()
@@ -293,6 +301,13 @@ class TrainerNode(Node):
             self.counters["bad_images"] += 1
             self._warn("image", f"[{link.label}] dropped a depth image: {exc}")
             return
+        if depth.shape != self._expected_size and not link.size_checked:
+            link.size_checked = True
+            h, w = self._expected_size
+            self.get_logger().warning(
+                f"[{link.label}] depth images are {depth.shape[1]}x{depth.shape[0]} but the learner config's "
+                f"env renders {w}x{h} (evaluation uses the config): set the simulator's image_width/height "
+                "and the config's env alike")
         link.assembler.add_part(stamp_ns(msg.header.stamp), "depth", depth)
 
     def _on_odom(self, link: SimLink, msg: Odometry) -> None:
@@ -472,16 +487,42 @@ class TrainerNode(Node):
     def _start_job(self) -> None:
         link, ep = self._jobs.popleft()
         self._job_link = link
-        self._job = self._worker.submit(self._learn, ep)
+        self._job = self._worker.submit(self._learn, ep, self.episodes_done + 1)
         self._job_episode = ep
 
-    def _learn(self, ep: FinishedEpisode) -> tuple[Any, int, bytes | None]:
-        """(worker thread) One episode into the learner; delayed learning runs here."""
+    def _learn(self, ep: FinishedEpisode, number: int) -> tuple[Any, int, bytes | None, dict | None]:
+        """(worker thread) One episode into the learner; delayed learning runs here, then the periodic
+        evaluation of ``dacsac train`` (config ``eval``) when it is due."""
         stats = self.learner.observe_episode(ep.transitions, ep.success)
         payload = None
         if stats.version != self.version:
             _, payload = self.learner.actor_weights()
-        return stats, stats.version, payload
+        return stats, stats.version, payload, self._maybe_evaluate(number)
+
+    def _maybe_evaluate(self, number: int) -> dict[str, Any] | None:
+        """(worker thread) Deterministic in-process evaluation every ``eval.every_episodes``; the best
+        one so far is kept as best.pt (``eval.keep_best``), as ``dacsac train`` does."""
+        e = self.learner.config.eval
+        if not (self.p["evaluate"] and e.every_episodes and e.episodes and number % e.every_episodes == 0):
+            return None
+        from dacsac_trainer.checkpoint import save_checkpoint
+        from dacsac_trainer.train import evaluate_learner, make_env
+
+        t0 = time.perf_counter()
+        if self._eval_env is None:
+            world = str(self.p["world"]) or "env1"
+            self._eval_env = make_env(self.learner.config, world, str(self.p["obstacle_order"]) or None,
+                                      int(self.p["seed"]))
+        ev: dict[str, Any] = evaluate_learner(self.learner, self._eval_env, e.episodes,
+                                              seed=10_000_000 + number * 1000)
+        ev["episode"] = number
+        if e.keep_best and ev["success_rate"] > self.best_success:
+            self.best_success = float(ev["success_rate"])
+            save_checkpoint(self.learner, self.out_dir / "best.pt", include_buffers=False,
+                            extra={"episode": number, **ev})
+            ev["best"] = True
+        ev["seconds"] = round(time.perf_counter() - t0, 2)
+        return ev
 
     def _collect_job(self, final: bool = False) -> None:
         if self._job is None or not (self._job.done() or final):
@@ -490,10 +531,10 @@ class TrainerNode(Node):
         self._job = self._job_link = None
         assert link is not None
         try:
-            stats, version, payload = job.result()  # final: waits for the running update to end
+            stats, version, payload, evaluation = job.result()  # final: waits for a running update
         except Exception as exc:
             self.get_logger().error(f"learning on episode {ep.episode_id} failed: {exc!r}")
-            stats, version, payload = None, self.version, None
+            stats, version, payload, evaluation = None, self.version, None, None
         if payload is not None:
             self.version, self._payload = version, payload
         self.episodes_done += 1
@@ -501,6 +542,8 @@ class TrainerNode(Node):
         if stats is not None:
             self.counters["updates"] += int(stats.n_updates)
         self._record(link, ep, stats)
+        if evaluation is not None:
+            self._report_evaluation(evaluation)
         if link.pushed_version != self.version:
             self._push_weights(link)  # only a newer version: policies refuse a repeated one
         if final:
@@ -515,6 +558,18 @@ class TrainerNode(Node):
             link.state = "idle"
 
     # --------------------------------------------------------------------------- bookkeeping
+    def _report_evaluation(self, ev: dict[str, Any]) -> None:
+        self.evaluations.append(ev)
+        print(PROGRESS_PREFIX + json.dumps({"episode": self.episodes_done, "episodes": self.budget,
+                                            "eval_success_rate": ev["success_rate"],
+                                            "eval_mean_reward": ev["mean_reward"]}), flush=True)
+        self.get_logger().info(
+            f"evaluation after episode {ev['episode']}: success {ev['success_rate']:.0%}, mean reward "
+            f"{ev['mean_reward']:.1f} ({ev['seconds']:.1f} s){'; new best.pt' if ev.get('best') else ''}")
+        if self._tb is not None:
+            self._tb.add_scalar("eval/success_rate", ev["success_rate"], ev["episode"])
+            self._tb.add_scalar("eval/mean_reward", ev["mean_reward"], ev["episode"])
+
     def _record(self, link: SimLink, ep: FinishedEpisode, stats: Any) -> None:
         row = {
             "episode": self.episodes_done, "ns": link.ns, "episode_id": ep.episode_id, "steps": ep.length,
@@ -630,7 +685,8 @@ class TrainerNode(Node):
         # The keys of ``dacsac train`` checkpoints (episode, rewards, successes, best_success) plus ours.
         extra = {"episode": int(self.episodes_done), "transitions": int(self.transitions),
                  "version": int(self.version), "rewards": [float(h["reward"]) for h in self.history],
-                 "successes": [bool(h["success"]) for h in self.history], "best_success": -1.0}
+                 "successes": [bool(h["success"]) for h in self.history],
+                 "best_success": float(self.best_success), "evaluations": list(self.evaluations)}
         fut = self._worker.submit(self._save, extra, self.summary(), list(self.history))
         if wait:
             fut.result()
@@ -652,6 +708,13 @@ class TrainerNode(Node):
                 self.get_logger().warning(f"reward plot failed: {exc}")
         self.get_logger().info(f"checkpoint saved: {self.checkpoint_path} ({extra['episode']} episodes, "
                                f"version {extra['version']}, {time.perf_counter() - t0:.1f} s)")
+
+    def _env_image_size(self) -> tuple[int, int]:
+        from uav_sim.env import EnvConfig
+
+        env = {**{f: getattr(EnvConfig(), f) for f in ("image_height", "image_width")},
+               **(self.learner.config.env or {})}
+        return int(env["image_height"]), int(env["image_width"])
 
     def close(self) -> None:
         self._worker.shutdown(wait=True)
