@@ -6,6 +6,7 @@ localhost discovery). Weights are tiny actors made here with dacsac_policy.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import subprocess
@@ -36,6 +37,7 @@ pytestmark = pytest.mark.ros
 REPO_ROOT = Path(__file__).resolve().parents[1]
 EXE = REPO_ROOT / "ros_ws" / "install" / "dacsac_policy" / "lib" / "dacsac_policy" / "policy_node"
 NS = 1_000_000_000
+_counter = itertools.count()
 PARAMS_FILE = REPO_ROOT / "ros_ws" / "src" / "dacsac_policy" / "config" / "policy_node.yaml"
 CONFIG = ActorConfig(encoder=EncoderConfig(input_size=16, channels=(4, 4, 4, 4), feature_dim=8),
                      hidden_dim=16)
@@ -66,9 +68,10 @@ def payload(seed: int, version: int) -> bytes:
 
 
 class Proc:
-    def __init__(self, params: dict[str, Any], env: dict[str, str], log: Path,
+    def __init__(self, params: dict[str, Any], env: dict[str, str], log: Path, namespace: str,
                  command: list[str] | None = None, params_file: Path = PARAMS_FILE) -> None:
         args = [*(command or _command()), "--ros-args", "--params-file", str(params_file)]  # YAML, then -p
+        args += ["-r", f"__ns:={namespace}"]  # relative names only: foreign traffic on the domain stays out
         for k, v in params.items():
             args += ["-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"]
         self.log = log
@@ -96,10 +99,10 @@ class Proc:
 class Client:
     """The test's participant: sim side (depth, odom, goal), trainer side (weights); records cmd_vel."""
 
-    def __init__(self, domain_id: int, name: str) -> None:
+    def __init__(self, domain_id: int, name: str, namespace: str) -> None:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node(name, context=self.context)
+        self.node = rclpy.create_node(name, namespace=namespace, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.cmds: list[Any] = []
@@ -192,11 +195,12 @@ class Client:
 def ros(ros_env: dict[str, str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Any]:
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # for the in-process participant
     procs: list[Proc] = []
-    client = Client(int(ros_env["ROS_DOMAIN_ID"]), f"policy_test_{os.getpid()}")
+    namespace = f"/policy_test_{os.getpid()}_{next(_counter)}"
+    client = Client(int(ros_env["ROS_DOMAIN_ID"]), "client", namespace)
 
     def start(params: dict[str, Any], **kwargs: Any) -> Proc:
         client.listen(bool(params.get("cmd_vel_stamped", True)))
-        proc = Proc(params, ros_env, tmp_path / f"node{len(procs)}.log", **kwargs)
+        proc = Proc(params, ros_env, tmp_path / f"node{len(procs)}.log", namespace, **kwargs)
         procs.append(proc)
         return proc
 
@@ -215,7 +219,10 @@ def is_zero(msg: TwistStamped) -> bool:
 
 
 def diag_values(client: Client) -> dict[str, str]:
-    return {kv.key: kv.value for kv in client.diags[-1].status[0].values} if client.diags else {}
+    """Values of the newest diagnostics of our policy_node (/diagnostics is absolute: filter by name)."""
+    name = client.node.get_namespace() + "/policy_node"
+    ours = [s for m in client.diags for s in m.status if s.hardware_id == name]
+    return {kv.key: kv.value for kv in ours[-1].values} if ours else {}
 
 
 def test_lockstep_answers_by_stamp_swaps_weights_and_survives_bad_input(ros) -> None:
@@ -347,7 +354,7 @@ def test_plain_twist_and_lockstep_answer_waits_for_the_goal(ros, tmp_path: Path)
     ckpt.write_bytes(payload(seed=5, version=1))
     node = start({"checkpoint": str(ckpt), "cmd_vel_stamped": False, "diagnostics_period": 0.2})
     twists = client.cmds
-    client.spin_until(lambda: client.diags, 40, "the node's diagnostics")
+    client.spin_until(lambda: diag_values(client), 40, "the node's diagnostics")
     for _ in range(3):  # observations before the latched goal: no zero-command step, the answer waits
         key = client.next_key()
         client.publish_depth(key)

@@ -6,6 +6,7 @@ ROS_DOMAIN_ID, localhost discovery only).
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import subprocess
@@ -33,6 +34,7 @@ pytestmark = pytest.mark.ros
 REPO_ROOT = Path(__file__).resolve().parents[1]
 EXE = REPO_ROOT / "ros_ws" / "install" / "uav_sim" / "lib" / "uav_sim" / "sim_node"
 NS = 1_000_000_000
+_counter = itertools.count()
 PARAMS_FILE = REPO_ROOT / "ros_ws" / "src" / "uav_sim" / "config" / "sim_node.yaml"
 
 
@@ -53,8 +55,9 @@ def stamp_ns(stamp: Any) -> int:
 class Proc:
     """A node process whose output is kept for failure messages; killed at the end."""
 
-    def __init__(self, params: dict[str, Any], env: dict[str, str], log: Path) -> None:
+    def __init__(self, params: dict[str, Any], env: dict[str, str], log: Path, namespace: str) -> None:
         args = [*_command(), "--ros-args", "--params-file", str(PARAMS_FILE)]  # shipped YAML, then -p
+        args += ["-r", f"__ns:={namespace}"]  # relative names only: foreign traffic on the domain stays out
         for k, v in params.items():
             args += ["-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"]
         self.log = log
@@ -82,10 +85,10 @@ class Proc:
 class Client:
     """The test's own ROS participant: subscribers that record, spin helpers."""
 
-    def __init__(self, domain_id: int, name: str) -> None:
+    def __init__(self, domain_id: int, name: str, namespace: str) -> None:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node(name, context=self.context)
+        self.node = rclpy.create_node(name, namespace=namespace, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.got: dict[str, list[Any]] = {}
@@ -126,11 +129,12 @@ def ros(ros_env: dict[str, str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
     procs: list[Proc] = []
 
     def start(params: dict[str, Any]) -> Proc:
-        proc = Proc(params, ros_env, tmp_path / f"sim{len(procs)}.log")
+        proc = Proc(params, ros_env, tmp_path / f"sim{len(procs)}.log", namespace)
         procs.append(proc)
         return proc
 
-    client = Client(int(ros_env["ROS_DOMAIN_ID"]), f"sim_test_{os.getpid()}")
+    namespace = f"/sim_test_{os.getpid()}_{next(_counter)}"
+    client = Client(int(ros_env["ROS_DOMAIN_ID"]), "client", namespace)
     try:
         yield start, client
     finally:
@@ -223,8 +227,9 @@ def test_lockstep_steps_once_per_answer_resets_and_survives_bad_commands(ros) ->
         x_prev = odom.pose.pose.position.x
     client.spin_for(0.3)
     assert max(m.step for m in client.got["step_info"]) == 4, "a duplicate answer made an extra step"
-    clocks = [stamp_ns(m.clock) for m in client.got["/clock"]]
-    assert clocks[-1] == key and clocks == sorted(clocks)
+    clocks = [stamp_ns(m.clock) for m in client.got["/clock"]]  # absolute topic: filter to our stamps
+    ours = [c for c in clocks if key0 <= c <= key]
+    assert ours[-1] == key and ours == sorted(ours) and key0 in ours
 
     # reset: an unknown world is rejected and the node keeps going; a valid one starts episode 1
     bad = client.call(reset, Reset.Request(world="no_such_world", obstacle_order="", seed=-1))
@@ -259,6 +264,7 @@ def test_realtime_holds_commands_hovers_after_timeout_and_auto_resets(ros) -> No
     episode = resp.episode_id
     client.spin_until(lambda: any(m.episode_id == episode for m in infos), 5, "the new episode")
     t_start = min(stamp_ns(m.header.stamp) for m in infos if m.episode_id == episode)
+    assert abs(t_start / NS - time.time()) < 10.0, "realtime stamps are not near the wall clock"
 
     def x() -> float:
         return [m for m in odoms if stamp_ns(m.header.stamp) >= t_start][-1].pose.pose.position.x

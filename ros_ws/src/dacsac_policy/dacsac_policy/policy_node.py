@@ -265,8 +265,8 @@ class PolicyNode(Node):
                 version = self.policy.load_weights(payload)
         except Exception as exc:  # WeightsError, or anything a corrupt payload provokes
             self.stats["weights_rejected"] += 1
-            self._warn("weights", f"dropped policy/weights (message version {msg.version}): {exc}",
-                       error=True)
+            text = f"dropped policy/weights (message version {msg.version}): {exc}"
+            self._warn(f"weights:{str(exc)[:30]}", text, error=True)
             return
         self.stats["weights_accepted"] += 1
         if msg.version != version:

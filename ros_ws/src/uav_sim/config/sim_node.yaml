@@ -19,5 +19,5 @@
     auto_reset: false         # true: start the next episode right after a terminal step (flying without a trainer)
     cmd_vel_stamped: true     # false: cmd_vel is a plain geometry_msgs/Twist (lockstep then takes any Twist)
     zero_command_hovers: true # an exact zero command hovers instead of being clipped up to v_min
-    start_time: 1.0           # simulated time of the first observation, s
+    start_time: -1.0          # simulated time of the first observation, s; < 0: 1 s in lockstep, wall clock in realtime
     warn_period: 5.0          # s between repeats of one warning

@@ -10,7 +10,9 @@ Topics (relative names, docs/architecture.md), all stamped with simulated time:
   sub  cmd_vel            geometry_msgs/TwistStamped (plain Twist with cmd_vel_stamped:=false)
   srv  reset              dacsac_interfaces/Reset
 
-Simulated time starts at `start_time` and advances by control_period per step; a reset advances it by
+Simulated time starts at `start_time` (default: 1 s in lockstep; in realtime the wall-clock time at
+start-up, so stamps stay comparable with wall-clock nodes such as a policy_node checking depth age
+without use_sim_time) and advances by control_period per step; a reset advances it by
 one more period, so every observation of a run has its own stamp (trainers pair messages by stamp).
 
 Modes:
@@ -108,7 +110,8 @@ PARAMETERS: dict[str, tuple[Any, str, dict[str, Any], bool]] = {
     "cmd_vel_stamped": (True, "subscribe TwistStamped (true) or plain Twist (false) on cmd_vel", {}, True),
     "zero_command_hovers": (True, "apply a command of exactly zero as hover instead of clipping it to v_min",
                             {}, False),
-    "start_time": (1.0, "simulated time of the first observation (s)", _float_range(0.0, 1e9), True),
+    "start_time": (-1.0, "simulated time of the first observation (s); < 0: 1 s in lockstep, the wall-clock "
+                   "time in realtime", _float_range(-1.0, 1e10), True),
     "warn_period": (5.0, "seconds between repeats of one warning", _float_range(0.0, 3600.0), False),
 }
 
@@ -159,7 +162,10 @@ class SimNode(Node):
         high = np.asarray(self.env.action_space.high, dtype=np.float64)
         self._bounds = (low, high)
         self._period_ns = round(float(self.p["control_period"]) * ros_io.NS_PER_S)
-        self._clock_ns = round(float(self.p["start_time"]) * ros_io.NS_PER_S)
+        start = float(self.p["start_time"])
+        if start < 0.0:
+            start = 1.0 if self.p["mode"] == "lockstep" else time.time()
+        self._clock_ns = round(start * ros_io.NS_PER_S)
         self._lockstep = self.p["mode"] == "lockstep"
         self._last_warn: dict[str, float] = {}
         self.episode_id = 0
