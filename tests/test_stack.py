@@ -199,3 +199,31 @@ def test_ros_train_ctrl_c_checkpoints_reaps_and_resumes(repo_root: Path, tmp_pat
     assert report["checkpoint"] == str(out / "checkpoint.pt")
     assert report["evaluation"]["rounds"] == 1, report.get("evaluation_error")
     assert "## Evaluation: final checkpoint" in (out / "report.md").read_text()
+
+
+@pytest.mark.ros
+def test_ros_train_two_simulators_feed_one_trainer(repo_root: Path, tmp_path: Path,
+                                                   ros_env: dict[str, str]) -> None:
+    """--num-sims 2: /sim0 and /sim1 (each with its own policy node) both deliver whole episodes."""
+    import csv
+    import json
+    import re
+
+    cfg = repo_root / "ros_ws/src/dacsac_trainer/config/ros_test.yaml"
+    out = tmp_path / "two"
+    cmd = ["dacsac", "ros-train", "--config", str(cfg), "--out", str(out), "--num-sims", "2",
+           "--episodes", "4",
+           "--no-progress", "--no-report"]
+    result = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=180)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    rows = list(csv.DictReader((out / "episodes.csv").open()))
+    assert len(rows) == 4 and {r["ns"] for r in rows} == {"sim0", "sim1"}
+    for ns in ("sim0", "sim1"):
+        log = (out / "logs" / f"{ns}.log").read_text()
+        steps = {int(e): int(n) for e, n in re.findall(r"episode (\d+) ended: \w+ after (\d+) steps", log)}
+        for r in rows:
+            if r["ns"] == ns:
+                assert int(r["steps"]) == steps[int(r["episode_id"])]
+    pids = json.loads((out / "logs" / "pids.json").read_text())
+    assert set(pids) == {"sim0", "policy0", "sim1", "policy1", "trainer"}
+    assert [n for n, pid in pids.items() if _alive(pid)] == []

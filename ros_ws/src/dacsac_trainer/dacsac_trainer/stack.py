@@ -597,8 +597,8 @@ def evaluate_checkpoint(checkpoint: Path, world: str, rounds: int, seed: int, ou
     entry["table"] = "III" if world in ("env1", "env2") else ""
     report = {"checkpoint": str(checkpoint), "weights_version": policy.version, "results": [entry]}
     (eval_dir / "results.json").write_text(json.dumps(report, indent=2, default=str) + "\n")
-    table = evaluate.to_markdown(report)
-    (eval_dir / "results.md").write_text(table)
+    table = evaluate.to_markdown(report).replace("](topview", f"]({eval_dir.name}/topview")
+    (eval_dir / "results.md").write_text(evaluate.to_markdown(report))
     block = entry["blocks"][0]
     return {"checkpoint": str(checkpoint), "world": world, "rounds": block["rounds"],
             "success_rate": block["success_rate"], "outcomes": block["outcomes"],
