@@ -227,3 +227,23 @@ def test_ros_train_two_simulators_feed_one_trainer(repo_root: Path, tmp_path: Pa
     pids = json.loads((out / "logs" / "pids.json").read_text())
     assert set(pids) == {"sim0", "policy0", "sim1", "policy1", "trainer"}
     assert [n for n, pid in pids.items() if _alive(pid)] == []
+
+
+def test_shipped_stack_yamls_and_launch_files(repo_root: Path, tmp_path: Path) -> None:
+    """make_train.yaml builds a run; the bringup launch files compile (launch_ros is not on PyPI)."""
+    import argparse
+    import py_compile
+
+    parser = argparse.ArgumentParser()
+    stack.add_arguments(parser)
+    cfg = repo_root / "ros_ws/src/dacsac_trainer/config/make_train.yaml"
+    opts = stack.options_from_args(parser.parse_args(["--config", str(cfg)]))
+    assert opts.world == "env1" and opts.num_sims == 1 and opts.eval_rounds >= 50
+    assert str(opts.out_dir) == "runs/make-train"  # where `make eval` looks for checkpoint.pt
+    assert [s.name for s in stack.build_specs(opts)] == ["sim0", "policy0", "trainer"]
+    for name in ("train.launch.py", "fly.launch.py"):
+        py_compile.compile(str(repo_root / "ros_ws/src/dacsac_bringup/launch" / name),
+                           cfile=str(tmp_path / (name + "c")), doraise=True)
+    for path in (repo_root / "ros_ws/src/dacsac_bringup/config").glob("*.yaml"):
+        data = yaml.safe_load(path.read_text())
+        assert all(isinstance(v, dict) and "ros__parameters" in v for v in data.values()), path
