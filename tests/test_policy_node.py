@@ -381,15 +381,17 @@ def test_closed_loop_with_sim_node(ros, tmp_path: Path) -> None:
     policy = start({"checkpoint": str(ckpt), "deterministic": False, "seed": 1})
     infos: list[StepInfo] = []
     client.node.create_subscription(StepInfo, "step_info", infos.append, reliable(50))
-    client.spin_until(lambda: len(infos) >= 5, 60, "the loop to run: " + sim.output() + policy.output())
+    client.spin_until(lambda: len(infos) >= 5 and len(client.cmds) >= 5, 60, "the loop to run")
     n0, t0 = len(infos), time.monotonic()
     client.spin_for(3.0)
     rate = (len(infos) - n0) / (time.monotonic() - t0)
     print(f"lockstep sim_node + policy_node (32x32, tiny actor): {rate:.0f} steps/s")
     assert rate > 5.0
     answered = {stamp_ns(m.header.stamp) for m in client.cmds}
-    for info in infos[n0 + 2 :]:
-        if info.step > 0:  # step k is the effect of cmd_vel stamped with observation k - 1
+    first = min(answered)  # our cmd_vel subscription may have matched later than step_info
+    for info in infos[n0:]:
+        if info.step > 0 and stamp_ns(info.header.stamp) - period_ns > first:
+            # step k is the effect of the cmd_vel stamped with observation k - 1
             assert stamp_ns(info.header.stamp) - period_ns in answered, f"step {info.step} without command"
     assert any(m.episode_id > 0 for m in infos), "no automatic reset after max_steps"
     assert not any(is_zero(m) for m in client.cmds), "zero commands in a healthy loop"
