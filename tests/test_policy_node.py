@@ -348,11 +348,15 @@ def test_realtime_checkpoint_stale_depth_gives_zero(ros, tmp_path: Path) -> None
     assert node.alive(), node.output()
 
 
-def test_plain_twist_and_lockstep_answer_waits_for_the_goal(ros, tmp_path: Path) -> None:
+def test_plain_twist_limits_and_lockstep_answer_waits_for_the_goal(ros, tmp_path: Path) -> None:
     start, client = ros
     ckpt = tmp_path / "actor.safetensors"
     ckpt.write_bytes(payload(seed=5, version=1))
-    node = start({"checkpoint": str(ckpt), "cmd_vel_stamped": False, "diagnostics_period": 0.2})
+    limits = {"max_speed": 0.55, "max_yaw_rate": 0.05}
+    raw = Policy.from_weights(ckpt.read_bytes()).act(
+        np.linspace(1.0, 8.0, 64, dtype=np.float32)[None].repeat(48, axis=0), (1.0, 0.0))
+    assert raw[0] > limits["max_speed"] and abs(raw[1]) > limits["max_yaw_rate"], "actor too tame for limits"
+    node = start({"checkpoint": str(ckpt), "cmd_vel_stamped": False, "diagnostics_period": 0.2, **limits})
     twists = client.cmds
     client.spin_until(lambda: diag_values(client), 40, "the node's diagnostics")
     for _ in range(3):  # observations before the latched goal: no zero-command step, the answer waits
@@ -365,6 +369,7 @@ def test_plain_twist_and_lockstep_answer_waits_for_the_goal(ros, tmp_path: Path)
     client.spin_until(lambda: twists, 10, "the answer once the goal arrives")
     client.spin_for(0.3)
     assert len(twists) == 1 and twists[0].linear.x > 0.0, twists
+    assert twists[0].linear.x == pytest.approx(0.55) and abs(twists[0].angular.z) == pytest.approx(0.05)
     assert node.alive()
 
 

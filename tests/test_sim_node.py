@@ -216,8 +216,9 @@ def test_lockstep_steps_once_per_answer_resets_and_survives_bad_commands(ros) ->
     # each answer advances exactly one control period; the duplicate answer is ignored
     key, x_prev = key0, odom.pose.pose.position.x
     for step in range(1, 5):
-        cmd.publish(_twist(key, 1.5, 0.0))
-        cmd.publish(_twist(key, 1.5, 0.0))
+        v = 50.0 if step == 4 else 1.5  # out of range: clipped to v_max (2 m/s), still a step
+        cmd.publish(_twist(key, v, 0.0))
+        cmd.publish(_twist(key, v, 0.0))
         client.spin_until(_has_obs(client, key + round(period * NS)), 10, f"observation of step {step}")
         key, img, odom, info = _latest_obs(client)
         assert info.step == step and info.episode_id == 0
@@ -225,6 +226,7 @@ def test_lockstep_steps_once_per_answer_resets_and_survives_bad_commands(ros) ->
         assert info.reward != 0.0
         assert odom.pose.pose.position.x > x_prev and odom.twist.twist.linear.x > 0.0
         x_prev = odom.pose.pose.position.x
+    assert odom.twist.twist.linear.x <= 2.0 + 0.2, "an out-of-range command was not clipped"
     client.spin_for(0.3)
     assert max(m.step for m in client.got["step_info"]) == 4, "a duplicate answer made an extra step"
     clocks = [stamp_ns(m.clock) for m in client.got["/clock"]]  # absolute topic: filter to our stamps
