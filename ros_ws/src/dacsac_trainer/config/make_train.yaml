@@ -7,7 +7,7 @@
 /dacsac_stack:
   ros__parameters:
     world: env1
-    episodes: 200             # budget: see docs/ros.md for the measured wall time on 2 cores
+    episodes: 150             # budget: ~17 min on a busy 2-core CPU, >= 95 % on Env1 (docs/ros.md)
     num_sims: 1
     out_dir: runs/make-train
     seed: 0

@@ -198,6 +198,11 @@ class TransitionAssembler:
         return out
 
     @property
+    def has_finished(self) -> bool:
+        """True when :meth:`poll` would return at least one episode."""
+        return bool(self._ready)
+
+    @property
     def current_episode_id(self) -> int | None:
         return None if self._episode is None else self._episode.episode_id
 

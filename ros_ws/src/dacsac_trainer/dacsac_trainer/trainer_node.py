@@ -214,7 +214,10 @@ class TrainerNode(Node):
         for ns in namespaces:
             self.links.append(self._make_link(ns))
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
-        self.create_timer(0.02, self._tick)
+        # Episode ends, finished updates and reset answers wake the loop at once (the timer is a fallback
+        # for time-outs): every wait at an episode boundary is simulator time lost.
+        self._wake = self.create_guard_condition(self._tick)
+        self.create_timer(0.05, self._tick)
         self.get_logger().info(
             f"trainer_node ready: {len(self.links)} simulator(s) {[lk.label for lk in self.links]}, "
             f"budget {self.budget} episodes ({self.episodes_done} done), weight version {self.version}, "
@@ -309,6 +312,7 @@ class TrainerNode(Node):
                 f"env renders {w}x{h} (evaluation uses the config): set the simulator's image_width/height "
                 "and the config's env alike")
         link.assembler.add_part(stamp_ns(msg.header.stamp), "depth", depth)
+        self._after_piece(link)
 
     def _on_odom(self, link: SimLink, msg: Odometry) -> None:
         pose = msg.pose.pose
@@ -318,6 +322,7 @@ class TrainerNode(Node):
             self._warn("odom", f"[{link.label}] dropped odometry with a non-finite pose")
             return
         link.assembler.add_part(stamp_ns(msg.header.stamp), "odom", (x, y, yaw))
+        self._after_piece(link)
 
     def _on_goal(self, link: SimLink, msg: PoseStamped) -> None:
         x, y = float(msg.pose.position.x), float(msg.pose.position.y)
@@ -342,6 +347,7 @@ class TrainerNode(Node):
         lo, hi = self._bounds
         link.assembler.add_action(stamp_ns(msg.header.stamp),
                                   np.clip(np.array([v, w], dtype=np.float32), lo, hi))
+        self._after_piece(link)
 
     def _on_step_info(self, link: SimLink, msg: StepInfo) -> None:
         rec = step_record(msg)
@@ -355,6 +361,11 @@ class TrainerNode(Node):
             return
         if rec.done:
             link.end_seen = time.monotonic()
+        self._after_piece(link)
+
+    def _after_piece(self, link: SimLink) -> None:
+        if link.assembler.has_finished:
+            self._tick()
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
@@ -425,6 +436,7 @@ class TrainerNode(Node):
         req.obstacle_order = str(self.p["obstacle_order"])
         req.seed = int(self.p["reset_seed"]) if link.first_reset else -1
         link.reset_future = link.reset_client.call_async(req)
+        link.reset_future.add_done_callback(lambda _f: self._wake.trigger())
         link.reset_sent = time.monotonic()
         link.state = "resetting"
 
@@ -488,6 +500,7 @@ class TrainerNode(Node):
         link, ep = self._jobs.popleft()
         self._job_link = link
         self._job = self._worker.submit(self._learn, ep, self.episodes_done + 1)
+        self._job.add_done_callback(lambda _f: self._wake.trigger())  # runs on the worker thread
         self._job_episode = ep
 
     def _learn(self, ep: FinishedEpisode, number: int) -> tuple[Any, int, bytes | None, dict | None]:
