@@ -21,7 +21,7 @@ from dacsac_policy.weights import (
     validate_state_dict,
 )
 
-DEFAULT_MAX_RANGE_M = 10.0
+DEFAULT_MAX_RANGE_M = 20.0  # uav_sim EnvConfig.max_range; used when a payload names none
 
 
 class Policy:

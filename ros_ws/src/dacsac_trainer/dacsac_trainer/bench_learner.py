@@ -49,7 +49,7 @@ def run(
     baseline: str | None = None,
     updates: int = 100,
     acts: int = 1000,
-    threads: int = 2,
+    threads: int = 1,
     act_threads: int = 1,
     image: int = 64,
 ) -> dict[str, Any]:
@@ -111,7 +111,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--acts", type=int, default=1000, help="timed single-observation actions (default 1000)"
     )
-    parser.add_argument("--threads", type=int, default=2, help="torch threads for updates (default 2)")
+    parser.add_argument(
+        "--threads", type=int, default=1, help="torch threads for updates (default 1, as train)"
+    )
     parser.add_argument("--act-threads", type=int, default=1, help="torch threads for inference (default 1)")
     parser.add_argument(
         "--image", type=int, default=64, help="side of the synthetic depth image in px (default 64)"

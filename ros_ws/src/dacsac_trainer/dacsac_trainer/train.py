@@ -167,7 +167,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", type=Path, help="continue from a checkpoint (its config is used)")
     parser.add_argument("--checkpoint-every", type=int, default=50, help="write last.pt every N episodes")
     parser.add_argument("--no-buffers", action="store_true", help="leave the pools out of checkpoints")
-    parser.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch threads (default 1: tiny ops on a shared 2-core CPU stall with 2)",
+    )
     parser.add_argument("--no-tensorboard", action="store_true", help="skip TensorBoard event files")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
