@@ -77,6 +77,20 @@ def test_supervisor_escalates_and_leaves_no_orphans(tmp_path: Path, monkeypatch)
     assert leftovers == [], f"orphans left: {leftovers}"
 
 
+def test_second_interrupt_cuts_the_grace_periods(tmp_path: Path, monkeypatch) -> None:
+    sup = stack.Supervisor(tmp_path, dict(os.environ))
+    script = tmp_path / "stubborn.py"
+    script.write_text(STUBBORN)
+    spec = stack.ProcessSpec("stubborn", "none", "none", stop_grace_s=60.0)
+    monkeypatch.setattr(spec, "argv", lambda _exe=None: [sys.executable, str(script), "ignore_all"])
+    child = sup.start(spec)
+    _wait_for(lambda: any(x.startswith("pids") for x in child.tail), 30, "the child to start")
+    sup.hurry.set()
+    t0 = time.monotonic()
+    codes = sup.stop(kill_after_s=60.0)
+    assert codes["stubborn"] == -signal.SIGKILL and time.monotonic() - t0 < 10
+
+
 def test_child_environment_forces_localhost_unless_opted_in(monkeypatch) -> None:
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
     monkeypatch.delenv("DACSAC_DISCOVERY_RANGE", raising=False)

@@ -190,6 +190,7 @@ class Supervisor:
         self.echo = echo
         self.on_line = on_line
         self.children: list[Child] = []
+        self.hurry = threading.Event()  # set: cut every grace period short (SIGTERM, then SIGKILL)
 
     def start(self, spec: ProcessSpec) -> Child:
         argv = spec.argv()
@@ -224,12 +225,11 @@ class Supervisor:
             child.close()
         return codes
 
-    @staticmethod
-    def _wait(children: Sequence[Child], grace: Callable[[Child], float]) -> None:
+    def _wait(self, children: Sequence[Child], grace: Callable[[Child], float]) -> None:
         deadlines = {id(c): time.monotonic() + grace(c) for c in children}
         while True:
             alive = [c for c in children if c.poll() is None or c.group_alive()]
-            if not alive or all(time.monotonic() >= deadlines[id(c)] for c in alive):
+            if not alive or all(time.monotonic() >= deadlines[id(c)] for c in alive) or self.hurry.is_set():
                 return
             time.sleep(0.05)
 
@@ -449,6 +449,7 @@ class _Interrupt:
 
     def __init__(self) -> None:
         self.signum: int | None = None
+        self.repeated = threading.Event()  # a second signal: stop waiting for graceful exits
         self._old: dict[int, Any] = {}
 
     def __enter__(self) -> _Interrupt:
@@ -458,8 +459,9 @@ class _Interrupt:
         return self
 
     def _handle(self, signum: int, _frame: Any) -> None:
-        if self.signum is not None and signum == signal.SIGINT:
-            raise KeyboardInterrupt  # a second Ctrl-C: stop waiting politely
+        # Never raise here: the children must still be stopped and reaped (no orphans).
+        if self.signum is not None:
+            self.repeated.set()
         self.signum = signum
 
     def __exit__(self, *exc: Any) -> None:
@@ -483,10 +485,18 @@ def run_stack(opts: StackOptions, specs: list[ProcessSpec] | None = None) -> Sta
             view.update(progress)
 
     supervisor = Supervisor(out / "logs", env, echo=sys.stderr if opts.echo else None, on_line=on_line)
+    hurry_thread: threading.Thread | None = None
     started = time.monotonic()
     reason, returncode, interrupted = "trainer finished", 0, False
     codes: dict[str, int | None] = {}
     with _Interrupt() as interrupt:
+
+        def _watch_repeat() -> None:
+            interrupt.repeated.wait()
+            supervisor.hurry.set()
+
+        hurry_thread = threading.Thread(target=_watch_repeat, daemon=True)
+        hurry_thread.start()
         try:
             for spec in specs:
                 supervisor.start(spec)
@@ -515,8 +525,6 @@ def run_stack(opts: StackOptions, specs: list[ProcessSpec] | None = None) -> Sta
                     reason, interrupted = f"wall-clock limit {opts.max_wall_s:.0f} s reached", True
                     break
                 time.sleep(0.2)
-        except KeyboardInterrupt:
-            reason, returncode, interrupted = "stopped by a second Ctrl-C", 130, True
         finally:
             # The trainer first (it saves its checkpoint on SIGINT) while the others still run, then the rest.
             trainers = [c for c in supervisor.children if c.spec.role == "trainer"]
