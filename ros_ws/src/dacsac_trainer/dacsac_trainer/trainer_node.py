@@ -23,9 +23,11 @@ weights change only between its own episodes.
 Only episodes this node started with ``reset`` are learned; anything else (an episode the simulator ran
 before the trainer came up, malformed images, non-finite commands, step_info of unknown episodes) is
 logged (throttled), counted and dropped. Checkpoints: every ``checkpoint_every`` episodes and on
-SIGINT/SIGTERM (``checkpoint_dir``/checkpoint.pt); ``resume`` continues from it. Progress goes to stdout
-as ``DACSAC_PROGRESS {json}`` lines (what ``dacsac ros-train`` shows) and to
-``checkpoint_dir``/episodes.csv; the reward curve is drawn to ``checkpoint_dir``/reward_curve.png.
+SIGINT/SIGTERM or at the end of the budget (``checkpoint_dir``/checkpoint.pt, the format of
+``dacsac train``); ``resume`` continues from it. Every ``eval.every_episodes`` (learner config) a
+deterministic in-process evaluation keeps the best actor in best.pt. Logs as ``dacsac train`` writes
+them (progress.csv, tb/, reward_curve.png, config.json) plus episodes.csv and trainer_summary.json.
+Progress goes to stdout as ``DACSAC_PROGRESS {json}`` lines, which ``dacsac ros-train`` shows.
 """
 
 from __future__ import annotations
