@@ -305,3 +305,27 @@ def test_bad_parameters_fail_clearly(ros_env: dict[str, str], params: dict[str, 
     out = subprocess.run(args, env=ros_env, capture_output=True, text=True, timeout=60)
     assert out.returncode == 2, out.stdout + out.stderr
     assert needle in out.stdout + out.stderr
+
+
+def test_ros_io_odometry_twist_is_in_the_body_frame_and_camera_info_matches_the_caster() -> None:
+    from uav_sim import ros_io
+    from uav_sim.depth import CameraConfig
+    from uav_sim.env import DroneState
+
+    yaw, speed = 2.0, 1.5
+    quat = (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
+    state = DroneState(position=(3.0, -1.0, 1.5), orientation=quat,
+                       linear_velocity=(speed * math.cos(yaw), speed * math.sin(yaw), 0.2), yaw_rate=0.3)
+    odom = ros_io.odometry_msg(state, ros_io.time_from_ns(5 * NS + 7))
+    twist = odom.twist.twist
+    assert (twist.linear.x, twist.linear.y, twist.linear.z) == pytest.approx((speed, 0.0, 0.2), abs=1e-9)
+    assert twist.angular.z == pytest.approx(0.3) and odom.pose.pose.orientation.z == pytest.approx(quat[2])
+    assert ros_io.ns_from_time(odom.header.stamp) == 5 * NS + 7
+    # K projects each pixel's ray (uav_sim's corner sampling) onto that pixel's integer coordinates
+    cam = CameraConfig(width=40, height=24, hfov_deg=70.0)
+    k = ros_io.camera_info_msg(40, 24, 70.0, ros_io.time_from_ns(0)).k
+    u = k[0] * cam.column_slopes() + k[2]
+    v = k[4] * -cam.row_slopes() + k[5]  # optical y points down, the caster's row slope up
+    assert u == pytest.approx(np.arange(40)) and v == pytest.approx(np.arange(24))
+    img = ros_io.depth_image_msg(np.arange(24 * 40, dtype=np.float32).reshape(1, 24, 40), odom.header.stamp)
+    assert np.frombuffer(bytes(img.data), dtype=np.float32).reshape(24, 40)[3, 5] == 3 * 40 + 5
