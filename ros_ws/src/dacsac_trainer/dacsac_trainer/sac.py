@@ -165,8 +165,8 @@ class SAC(Agent):
         alpha = self.log_alpha.detach().exp()
         with torch.no_grad():
             tfeat = self.critic_target.encoder(nxt, nst)
-            if self.cfg.network.next_action_from_target_encoder:
-                nfeat = tfeat
+            if self.cfg.network.next_action_from_target_encoder and self.shared:
+                nfeat = tfeat  # the actor head reads (target) critic-encoder features
             else:
                 nfeat = self.critic.encoder(nxt, nst) if self.shared else self.actor.encoder(nxt, nst)
             if self.discrete:

@@ -109,3 +109,30 @@ def test_config_yaml_and_errors(tmp_path):
         TrainConfig.from_yaml(p)
     with pytest.raises(ConfigError):
         TrainConfig().with_overrides({"algo": "ppo"})
+
+
+def test_actor_with_own_encoder_and_drq_augmentation():
+    over = {"network": {"actor_shares_encoder": False}, "augment": {"random_shift": True, "pad": 2}}
+    cfg = TrainConfig().with_overrides(small_overrides()).with_overrides(over)
+    env = ToyCorridor()
+    learner = Learner.from_env(env, cfg)
+    assert learner.agent.actor.encoder is not learner.agent.critic.encoder
+    before = [p.detach().clone() for p in learner.agent.actor.encoder.parameters()]
+    _fill(learner, env, 6)
+    res = run_episode(env, lambda o: learner.act(o), seed=501)
+    assert learner.observe_episode(res.transitions, res.success).n_updates > 0
+    after = list(learner.agent.actor.encoder.parameters())
+    assert not all(torch.equal(a, b) for a, b in zip(before, after, strict=True))
+
+
+def test_random_shift_moves_images_by_at_most_pad():
+    from dacsac_trainer.sac import random_shift
+
+    x = torch.zeros(64, 1, 8, 8)
+    x[:, 0, 4, 4] = 1.0
+    y = random_shift(x, 2, torch.Generator().manual_seed(0))
+    assert y.shape == x.shape and torch.allclose(y.sum((1, 2, 3)), torch.ones(64))
+    pos = y[:, 0].flatten(1).argmax(1)
+    rows, cols = pos // 8, pos % 8
+    assert (rows - 4).abs().max() <= 2 and (cols - 4).abs().max() <= 2
+    assert len(set(pos.tolist())) > 5
