@@ -145,8 +145,8 @@ class ReplayPool:
             src = d[name].numpy()  # type: ignore[union-attr]
             if src.shape[1:] != arr.shape[1:]:
                 raise ValueError(f"pool checkpoint field {name} has shape {src.shape}, pool {arr.shape}")
-            arr[:] = 0
             arr[:f] = src
+        self.valid[f:] = False  # slots past `filled` are never read; leave their pages untouched
         self.pos, self.filled, self.size = int(d["pos"]), f, int(d["size"])
 
 
