@@ -329,3 +329,7 @@ def test_ros_io_odometry_twist_is_in_the_body_frame_and_camera_info_matches_the_
     assert u == pytest.approx(np.arange(40)) and v == pytest.approx(np.arange(24))
     img = ros_io.depth_image_msg(np.arange(24 * 40, dtype=np.float32).reshape(1, 24, 40), odom.header.stamp)
     assert np.frombuffer(bytes(img.data), dtype=np.float32).reshape(24, 40)[3, 5] == 3 * 40 + 5
+    names = ("running", "collision", "arrived", "height_overrun", "max_steps")
+    codes = [ros_io.outcome_code(o) for o in names]
+    assert codes == [StepInfo.OUTCOME_RUNNING, StepInfo.OUTCOME_COLLISION, StepInfo.OUTCOME_ARRIVED,
+                     StepInfo.OUTCOME_HEIGHT_OVERRUN, StepInfo.OUTCOME_MAX_STEPS]

@@ -21,10 +21,17 @@ from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
 
-from uav_sim.task import OUTCOMES, Outcome
+from uav_sim.task import Outcome
 
 NS_PER_S = 1_000_000_000
-_OUTCOME_CODE = {o.value: i for i, o in enumerate(OUTCOMES)}
+# by name, not by enum order: the message constants are the contract
+_OUTCOME_CODE = {
+    Outcome.RUNNING.value: StepInfo.OUTCOME_RUNNING,
+    Outcome.COLLISION.value: StepInfo.OUTCOME_COLLISION,
+    Outcome.ARRIVED.value: StepInfo.OUTCOME_ARRIVED,
+    Outcome.HEIGHT_OVERRUN.value: StepInfo.OUTCOME_HEIGHT_OVERRUN,
+    Outcome.MAX_STEPS.value: StepInfo.OUTCOME_MAX_STEPS,
+}
 
 
 def time_from_ns(ns: int) -> Time:
