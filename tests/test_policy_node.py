@@ -388,7 +388,7 @@ def test_closed_loop_with_sim_node(ros, tmp_path: Path) -> None:
     client.node.create_subscription(StepInfo, "step_info", infos.append, reliable(50))
     client.spin_until(lambda: len(infos) >= 5 and len(client.cmds) >= 5, 60, "the loop to run")
     n0, t0 = len(infos), time.monotonic()
-    client.spin_for(3.0)
+    client.spin_for(2.0)
     rate = (len(infos) - n0) / (time.monotonic() - t0)
     print(f"lockstep sim_node + policy_node (32x32, tiny actor): {rate:.0f} steps/s")
     assert rate > 5.0

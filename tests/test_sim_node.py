@@ -24,6 +24,8 @@ from dacsac_interfaces.msg import StepInfo  # noqa: E402
 from dacsac_interfaces.srv import Reset  # noqa: E402
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
+from rcl_interfaces.srv import SetParameters  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
@@ -246,6 +248,19 @@ def test_lockstep_steps_once_per_answer_resets_and_survives_bad_commands(ros) ->
     client.spin_until(lambda: len(goals) >= 2, 10, "the new goal")
     cmd.publish(_twist(key1, 1.0, 0.2))
     client.spin_until(lambda: client.got["step_info"][-1].step == 1, 10, "step 1 of episode 1")
+    assert sim.alive(), sim.output()
+
+    # runtime parameter changes are validated: read-only and out-of-range values are refused
+    setter = client.node.create_client(SetParameters, "sim_node/set_parameters")
+
+    def set_param(name: str, value: ParameterValue) -> bool:
+        result = client.call(setter, SetParameters.Request(parameters=[Parameter(name=name, value=value)]))
+        return result.results[0].successful
+
+    double = ParameterType.PARAMETER_DOUBLE
+    assert set_param("republish_timeout", ParameterValue(type=double, double_value=2.0))
+    assert not set_param("republish_timeout", ParameterValue(type=double, double_value=-1.0))
+    assert not set_param("mode", ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="realtime"))
     assert sim.alive(), sim.output()
 
 
