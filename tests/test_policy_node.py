@@ -334,6 +334,9 @@ def test_realtime_checkpoint_stale_depth_gives_zero(ros, tmp_path: Path) -> None
     client.publish_depth(k2)
     client.spin_until(lambda: client.answers(k1) and client.answers(k2), 5, "two stochastic answers")
     assert client.answers(k1)[0].twist != client.answers(k2)[0].twist
+    client.publish_depth(k1)  # a republished observation: the same action, not a new sample
+    client.spin_until(lambda: len(client.answers(k1)) == 2, 5, "the answer to the republished image")
+    assert client.answers(k1)[1].twist == client.answers(k1)[0].twist
     # an old image is answered with zero
     old = now_key() - 5 * NS
     client.publish_depth(old)

@@ -11,7 +11,8 @@ Topics (relative names, docs/architecture.md):
 
 Modes:
   lockstep  each depth image is answered once the odometry with the same stamp is there (stamp-keyed
-            pairing, both orders of arrival); a republished observation is answered again. Time is
+            pairing, both orders of arrival); a republished observation is answered again, with the
+            action already sent for that stamp (a stochastic policy samples once per stamp). Time is
             simulated and stands still between steps, so there is no staleness check.
   realtime  each depth image is answered at once with the newest odometry; an image whose stamp is
             older than `depth_timeout` (node clock, so set use_sim_time with a simulator) is answered
@@ -164,6 +165,7 @@ class PolicyNode(Node):
         self._last_depth_steady: float | None = None
         self._last_depth_stamp_ns: int | None = None
         self._latencies: list[float] = []
+        self._answers: OrderedDict[int, tuple[float, float]] = OrderedDict()  # stamp -> network answer
         self.stats = {"answered": 0, "zero": 0, "bad_images": 0, "weights_accepted": 0, "weights_rejected": 0}
         self._last_error = ""
 
@@ -334,6 +336,13 @@ class PolicyNode(Node):
         if self._estop:
             self._publish_zero(stamp)
             return
+        key = _stamp_ns(stamp)
+        if self._lockstep and self._answers and key < next(reversed(self._answers)):
+            self._answers.clear()  # simulated time went back (a restarted simulator): old answers are void
+        if key in self._answers:  # a republished observation gets the same action (sampled only once),
+            self.stats["answered"] += 1  # so simulator and trainer agree on a_t even if one answer was lost
+            self._publish(stamp, *self._answers[key])
+            return
         policy = self.policy
         if policy is None:
             self._warn("no_weights", "no policy weights yet (checkpoint parameter or policy/weights); "
@@ -372,8 +381,12 @@ class PolicyNode(Node):
             self._publish_zero(stamp)
             return
         vmax, wmax = float(self.p["max_speed"]), float(self.p["max_yaw_rate"])
+        v, w = min(max(v, -vmax), vmax), min(max(w, -wmax), wmax)
+        self._answers[key] = (v, w)
+        while len(self._answers) > PENDING_LIMIT:
+            self._answers.popitem(last=False)
         self.stats["answered"] += 1
-        self._publish(stamp, min(max(v, -vmax), vmax), min(max(w, -wmax), wmax))
+        self._publish(stamp, v, w)
 
     def _discrete_twist(self, index: int) -> tuple[float, float]:
         """Discrete action index (0 forward, 1 turn left, 2 turn right) -> (v, yaw rate)."""
