@@ -406,8 +406,14 @@ def test_closed_loop_with_sim_node(ros, tmp_path: Path) -> None:
     assert sim.alive() and policy.alive()
 
 
+def test_mode_validation() -> None:
+    from dacsac_policy.policy_node import validate_parameters
+
+    assert "mode must be one of" in (validate_parameters({"mode": "fast"}) or "")
+    assert validate_parameters({"mode": "realtime"}) is None
+
+
 @pytest.mark.parametrize(("params", "needle"), [
-    ({"mode": "fast"}, "mode must be one of"),
     ({"checkpoint": "/nonexistent/actor.pt"}, "does not exist"),
     ({"max_speed": -1.0}, "max_speed"),
 ])
