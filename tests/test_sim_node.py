@@ -239,8 +239,10 @@ def test_lockstep_steps_once_per_answer_resets_and_survives_bad_commands(ros) ->
     bad = client.call(reset, Reset.Request(world="no_such_world", obstacle_order="", seed=-1))
     assert not bad.accepted and "no_such_world" in bad.message and bad.episode_id == 0
     assert sim.alive(), sim.output()
-    good = client.call(reset, Reset.Request(world="env2", obstacle_order="", seed=3))
-    assert good.accepted and good.episode_id == 1, good.message
+    good = client.call(reset, Reset.Request(world="env2", obstacle_order="45231", seed=3))
+    assert good.accepted and good.episode_id == 1 and "45231" in good.message, good.message
+    bad = client.call(reset, Reset.Request(world="", obstacle_order="99999", seed=-1))
+    assert not bad.accepted and "permutation" in bad.message and bad.episode_id == 1, bad.message
     client.spin_until(lambda: client.got["step_info"][-1].episode_id == 1, 10, "step 0 of episode 1")
     client.spin_until(_has_obs(client), 10, "observation of episode 1")
     key1, _, _, info = _latest_obs(client)

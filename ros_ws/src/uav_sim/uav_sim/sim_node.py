@@ -318,22 +318,27 @@ class SimNode(Node):
             self._publish_observation()
 
     def _on_reset(self, request: Reset.Request, response: Reset.Response) -> Reset.Response:
-        world = request.world or self.world_name
-        if request.obstacle_order:
-            order: str | None = request.obstacle_order
-        else:  # empty keeps the current order, unless the world changes: then the new world's default
-            order = self.obstacle_order if world == self.world_name else None
+        """Start a new episode. Empty world and obstacle_order keep the current world as it is; a
+        non-empty one is loaded (and so validated) first, then handed to the env as a World, so the
+        env's RNG and state stay untouched when it is rejected, and `random` gives a new world each time.
+        An empty obstacle_order keeps the current order for the same world and takes a new world's
+        default order."""
         seed = int(request.seed) if request.seed >= 0 else None
+        world, order = self.world_name, self.obstacle_order
+        options: dict[str, Any] | None = None
+        if request.world or request.obstacle_order:
+            world = request.world or self.world_name
+            order = request.obstacle_order or (self.obstacle_order if world == self.world_name else None)
+            try:
+                options = {"world": load_world(world, order), "obstacle_order": order}
+            except (WorldError, OSError) as exc:
+                response.accepted = False
+                response.episode_id = self.episode_id
+                response.message = str(exc)
+                self.get_logger().warning(f"reset rejected: {exc}")
+                return response
         try:
-            load_world(world, order)  # validate before touching the env (its RNG and state stay as they are)
-        except (WorldError, OSError) as exc:
-            response.accepted = False
-            response.episode_id = self.episode_id
-            response.message = str(exc)
-            self.get_logger().warning(f"reset rejected: {exc}")
-            return response
-        try:
-            self._start_episode(seed, options={"world": world, "obstacle_order": order})
+            self._start_episode(seed, options=options)
         except Exception as exc:  # the env refused after all: report it, keep the node alive
             response.accepted = False
             response.episode_id = self.episode_id
