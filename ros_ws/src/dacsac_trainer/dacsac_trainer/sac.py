@@ -105,6 +105,15 @@ class Agent:
         for name in ("q1", "q2"):
             soft_update(getattr(self.critic_target, name), getattr(self.critic, name), self.cfg.sac.tau)
 
+    def attention_gammas(self) -> dict[str, float]:
+        """The critic encoder's attention scales (NOTES: they stayed below 0.1 in a calibration run)."""
+        enc = self.critic.encoder
+        return {
+            f"gamma_{name}": float(layer.gamma.detach())
+            for name, layer in (("attn1", enc.attn1), ("attn2", enc.attn2))
+            if hasattr(layer, "gamma")
+        }
+
     def base_state_dict(self) -> dict[str, Any]:
         return {
             "critic": self.critic.state_dict(),
@@ -193,6 +202,7 @@ class SAC(Agent):
             stats.update(self._update_actor(obs, st, feat))
         self._update_targets()
         self.updates += 1
+        stats.update(self.attention_gammas())
         return stats
 
     def _update_actor(
