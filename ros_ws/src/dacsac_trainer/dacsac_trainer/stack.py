@@ -567,6 +567,10 @@ def write_report(opts: StackOptions, result: StackResult) -> dict[str, Any]:
         for key, path in (("evaluation", checkpoint), ("evaluation_best", best if best.is_file() else None)):
             if path is None:
                 continue
+            if key == "evaluation_best" and isinstance(report.get("evaluation"), dict) \
+                    and _weights_version(path) == report["evaluation"]["weights_version"]:
+                report[key] = {**report["evaluation"], "checkpoint": str(path), "same_as_final": True}
+                continue  # best.pt holds the final weights: the same flights again would tell nothing
             print(f"ros-train: evaluating {path.name} on {opts.eval_world}, {opts.eval_rounds} rounds",
                   file=sys.stderr)
             try:
@@ -584,6 +588,15 @@ def find_checkpoint(out: Path) -> Path | None:
             return out / name
     found = sorted(out.glob("*.pt"), key=lambda p: p.stat().st_mtime)
     return found[-1] if found else None
+
+
+def _weights_version(path: Path) -> int | None:
+    try:
+        from dacsac_trainer.checkpoint import read_checkpoint
+
+        return int(read_checkpoint(path)["learner"]["counters"]["version"])
+    except Exception:
+        return None
 
 
 def evaluate_checkpoint(checkpoint: Path, world: str, rounds: int, seed: int, out: Path) -> dict[str, Any]:
@@ -627,6 +640,10 @@ def report_markdown(report: dict[str, Any]) -> str:
     for key, title in titles:
         ev = report.get(key)
         if isinstance(ev, dict):
+            if ev.get("same_as_final"):
+                lines += ["", f"## Evaluation: {title}", "",
+                          f"best.pt holds the final weights (v{ev['weights_version']}): see above."]
+                continue
             lines += ["", f"## Evaluation: {title}", "",
                       f"{ev['world']}, {ev['rounds']} deterministic rounds: success rate "
                       f"{ev['success_rate']:.3f}, outcomes {ev['outcomes']}, "
