@@ -1,5 +1,7 @@
 """Depth backends: the analytic caster agrees with PyBullet's TinyRenderer, batching, noise."""
 
+import zlib
+
 import numpy as np
 import pytest
 from uav_sim.depth import AnalyticDepthCamera, CameraConfig, DepthNoise
@@ -45,7 +47,7 @@ def test_backends_agree_on_random_poses(name, order):
     analytic = AnalyticDepthCamera(world, cfg)
     scene = Scene(world)
     pyb = PyBulletDepthCamera(scene, cfg)
-    rng = np.random.default_rng(abs(hash(name + str(order))) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(f"{name}/{order}".encode()))  # same poses every run
     poses = random_poses(world, rng, 6)
     for p, yaw in poses:
         assert_agree(analytic.render(p, yaw), pyb.render(p, yaw), cfg.max_range)

@@ -28,6 +28,26 @@ from uav_sim.depth import CameraConfig, camera_positions
 from uav_sim.world import World
 
 _SHELL = 0.5  # thickness (m) of the corridor's floor, ceiling and walls
+# Sides of the rendered cylinder prism. PyBullet's own GEOM_CYLINDER visual is coarse (a 0.5 m
+# cylinder renders up to ~5 cm off the true surface at close range); 64 sides keep the sagitta
+# r * (1 - cos(pi / 64)) under 0.6 mm for r = 0.5 m, so the renderer matches the analytic caster.
+_CYLINDER_SIDES = 64
+
+
+def cylinder_mesh(radius: float, height: float, sides: int = _CYLINDER_SIDES) -> tuple[list, list]:
+    """Vertices (m, centred on the cylinder's middle) and triangle indices of a closed prism whose
+    vertices lie on the cylinder surface; triangles wind counter-clockwise seen from outside."""
+    angles = np.linspace(0.0, 2.0 * np.pi, sides, endpoint=False)
+    ring = np.stack([radius * np.cos(angles), radius * np.sin(angles)], axis=1)
+    h = height / 2.0
+    vertices = [[x, y, -h] for x, y in ring] + [[x, y, h] for x, y in ring] + [[0.0, 0.0, -h], [0.0, 0.0, h]]
+    bottom_c, top_c = 2 * sides, 2 * sides + 1
+    indices: list[int] = []
+    for i in range(sides):
+        j = (i + 1) % sides
+        indices += [i, j, sides + j, i, sides + j, sides + i]  # side quad
+        indices += [bottom_c, j, i, top_c, sides + i, sides + j]  # caps
+    return vertices, indices
 _TILE = 5.0  # length (m) of the shell tiles (keeps TinyRenderer triangles small)
 
 
@@ -89,7 +109,8 @@ class Scene:
         c = self.client
         for cyl in w.cylinders:
             col = c.createCollisionShape(pb.GEOM_CYLINDER, radius=cyl.radius, height=cyl.height)
-            vis = c.createVisualShape(pb.GEOM_CYLINDER, radius=cyl.radius, length=cyl.height)
+            vertices, indices = cylinder_mesh(cyl.radius, cyl.height)
+            vis = c.createVisualShape(pb.GEOM_MESH, vertices=vertices, indices=indices)
             body = c.createMultiBody(0.0, col, vis, basePosition=[cyl.x, cyl.y, cyl.height / 2.0])
             self.static_bodies.append(body)
         for b in w.boxes:
