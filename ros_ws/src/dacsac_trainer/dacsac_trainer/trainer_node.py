@@ -713,6 +713,17 @@ class TrainerNode(Node):
         save_checkpoint(self.learner, self.checkpoint_path, include_buffers=bool(self.p["save_buffers"]),
                         extra=extra)
         (self.out_dir / "trainer_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        last = history[-50:]
+        train_summary = {  # the keys of dacsac train's summary.json
+            "episodes": len(history),
+            "success_rate_last_50": float(np.mean([h["success"] for h in last])) if last else 0.0,
+            "mean_reward_last_50": float(np.mean([h["reward"] for h in last])) if last else 0.0,
+            "best_eval_success": float(extra["best_success"]),
+            "total_updates": int(self.learner.total_updates),
+            "total_steps": int(self.learner.total_steps), "version": int(self.learner.version),
+            "wall_s": float(summary["wall_s"]),
+        }
+        (self.out_dir / "summary.json").write_text(json.dumps(train_summary, indent=2) + "\n")
         if self.p["plot"]:
             try:
                 from dacsac_trainer.train import plot_rewards
