@@ -10,7 +10,7 @@ PY := $(VENV)/bin/python
 DEPS_STAMP := $(VENV)/.dacsac-deps
 BUILD_STAMP := ros_ws/install/.dacsac-build
 PKGS := uav_sim dacsac_policy dacsac_trainer
-# Every ROS process started from here keeps DDS discovery on this host (see docs/scale-out.md).
+# Every ROS process started from here keeps DDS discovery on this host (see docs/ros.md, scale-out).
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 WITH_ENV := source ./env.sh &&
 
@@ -40,7 +40,7 @@ train: setup
 	$(WITH_ENV) dacsac ros-train --config ros_ws/src/dacsac_trainer/config/make_train.yaml $(TRAIN_ARGS)
 
 eval: setup
-	$(WITH_ENV) dacsac eval --checkpoint $${CHECKPOINT:-runs/make-train/checkpoint.pt} --suite paper $(EVAL_ARGS)
+	$(WITH_ENV) dacsac eval $${CHECKPOINT:-runs/make-train/best.pt} --suite paper --out runs/eval $(EVAL_ARGS)
 
 bench: setup
 	$(WITH_ENV) dacsac bench sim --json runs/bench/sim.json

@@ -17,7 +17,7 @@ fi
 export AMENT_PREFIX_PATH="$VIRTUAL_ENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 export CMAKE_PREFIX_PATH="$VIRTUAL_ENV${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}"
 
-# DDS discovery stays on this machine unless the user opts in explicitly (docs/scale-out.md):
+# DDS discovery stays on this machine unless the user opts in explicitly (docs/ros.md, scale-out):
 #     export DACSAC_DISCOVERY_RANGE=SUBNET   before sourcing, to reach simulators on other hosts.
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${DACSAC_DISCOVERY_RANGE:-LOCALHOST}"
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
