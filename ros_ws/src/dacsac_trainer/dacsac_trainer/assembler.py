@@ -24,6 +24,8 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
+from dacsac_trainer.transition import Transition
+
 
 @dataclass(frozen=True)
 class StepRecord:
@@ -40,19 +42,6 @@ class StepRecord:
     @property
     def done(self) -> bool:
         return self.terminated or self.truncated
-
-
-@dataclass
-class Transition:
-    """One ``(s, a, r, s', done)`` tuple; observations and actions are what the caller built."""
-
-    obs: Any
-    action: Any
-    reward: float
-    next_obs: Any
-    terminated: bool
-    truncated: bool
-    step: int  # step id of ``obs``
 
 
 @dataclass

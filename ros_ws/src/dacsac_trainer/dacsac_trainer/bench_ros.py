@@ -50,9 +50,9 @@ def run_in_process(learner_yaml: Path, world: str, episodes: int, seed: int) -> 
     from dacsac_policy.policy import Policy
     from uav_sim.env import CorridorEnv, EnvConfig
 
-    from dacsac_trainer.assembler import Transition
     from dacsac_trainer.config import load_config
     from dacsac_trainer.learner import Learner
+    from dacsac_trainer.transition import Transition
 
     torch.set_num_threads(1)
     cfg = load_config(str(learner_yaml))

@@ -3,7 +3,7 @@
 Shared by the in-process trainer (``dacsac train``) and ``trainer_node``. Observations are what
 ``uav_sim.env.CorridorEnv`` returns: ``{"depth": (1, H, W) or (H, W) metres, "state": (cos, sin)}``
 (or a bare depth array when the encoder has state_dim 0). Transitions are any objects with
-``obs, action, reward, next_obs, terminated, truncated`` (e.g. ``assembler.Transition``); actions
+``obs, action, reward, next_obs, terminated, truncated`` (``dacsac_trainer.transition.Transition``); actions
 in physical units (m/s, rad/s) or a discrete index.
 """
 
@@ -26,18 +26,6 @@ from dacsac_trainer.td3 import TD3
 
 DEFAULT_ACTION_LOW = (0.5, -1.0471975511965976)  # uav_sim EnvConfig defaults: m/s, rad/s (60 deg/s)
 DEFAULT_ACTION_HIGH = (2.0, 1.0471975511965976)
-
-
-@dataclass
-class Transition:
-    """One step: obs and next_obs as the env returns them, action in physical units (or an index)."""
-
-    obs: Any
-    action: Any
-    reward: float
-    next_obs: Any
-    terminated: bool
-    truncated: bool = False
 
 
 @dataclass

@@ -24,7 +24,8 @@ import torch
 
 from dacsac_trainer.checkpoint import load_learner, save_checkpoint
 from dacsac_trainer.config import BASELINES, TrainConfig, load_config
-from dacsac_trainer.learner import Learner, Transition
+from dacsac_trainer.learner import Learner
+from dacsac_trainer.transition import Transition
 
 CSV_FIELDS = [
     "episode", "world", "steps", "reward", "outcome", "success", "n_updates", "version",
