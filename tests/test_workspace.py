@@ -13,7 +13,7 @@ import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 PYTHON_PACKAGES = ("uav_sim", "dacsac_policy", "dacsac_trainer")
-ALL_PACKAGES = ("dacsac_interfaces", *PYTHON_PACKAGES)
+ALL_PACKAGES = ("dacsac_interfaces", "dacsac_bringup", *PYTHON_PACKAGES)
 # Modules that adapt the core to ROS 2 and may import rclpy; everything else must not.
 ROS_MODULE_SUFFIXES = ("_node", ".stack", ".bench_ros", ".ros_io", ".cli")
 
@@ -108,6 +108,8 @@ def test_colcon_build_from_clean(tmp_path: Path) -> None:
     for package, exe in (("uav_sim", "sim_node"), ("dacsac_policy", "policy_node"),
                          ("dacsac_trainer", "trainer_node"), ("dacsac_trainer", "dacsac")):
         assert (install / package / "lib" / package / exe).is_file(), f"{package}/{exe} not installed"
+    for launch in ("train.launch.py", "fly.launch.py"):
+        assert (install / "dacsac_bringup" / "share" / "dacsac_bringup" / "launch" / launch).is_file()
     generated = list((install / "dacsac_interfaces").rglob("_step_info.py"))
     assert generated, "StepInfo Python bindings were not generated"
     shutil.rmtree(tmp_path, ignore_errors=True)
