@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import itertools
 import os
+import sys
 from pathlib import Path
 
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # tests/node_procs.py, shared helpers
 _domain_ids = itertools.count(int(os.environ.get("DACSAC_TEST_DOMAIN_BASE", "40")))
 
 

@@ -10,7 +10,6 @@ import itertools
 import math
 import os
 import subprocess
-import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -27,16 +26,14 @@ from dacsac_policy.policy import Policy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
+from node_procs import NS, NodeProcess, node_command, reliable, stamp_ns  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import Image  # noqa: E402
 from std_msgs.msg import Bool  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-EXE = REPO_ROOT / "ros_ws" / "install" / "dacsac_policy" / "lib" / "dacsac_policy" / "policy_node"
-NS = 1_000_000_000
 _counter = itertools.count()
 PARAMS_FILE = REPO_ROOT / "ros_ws" / "src" / "dacsac_policy" / "config" / "policy_node.yaml"
 CONFIG = ActorConfig(encoder=EncoderConfig(input_size=16, channels=(4, 4, 4, 4), feature_dim=8),
@@ -44,17 +41,7 @@ CONFIG = ActorConfig(encoder=EncoderConfig(input_size=16, channels=(4, 4, 4, 4),
 
 
 def _command() -> list[str]:
-    """What `ros2 run dacsac_policy policy_node` runs (the colcon-installed script), else the module."""
-    return [str(EXE)] if EXE.is_file() else [sys.executable, "-m", "dacsac_policy.policy_node"]
-
-
-def reliable(depth: int, latched: bool = False) -> QoSProfile:
-    durability = QoSDurabilityPolicy.TRANSIENT_LOCAL if latched else QoSDurabilityPolicy.VOLATILE
-    return QoSProfile(depth=depth, reliability=QoSReliabilityPolicy.RELIABLE, durability=durability)
-
-
-def stamp_ns(stamp: Any) -> int:
-    return int(stamp.sec) * NS + int(stamp.nanosec)
+    return node_command("dacsac_policy", "policy_node")
 
 
 def payload(seed: int, version: int) -> bytes:
@@ -65,35 +52,6 @@ def payload(seed: int, version: int) -> bytes:
         for p in policy.actor.parameters():
             p.mul_(3.0)
     return policy.to_weights()
-
-
-class Proc:
-    def __init__(self, params: dict[str, Any], env: dict[str, str], log: Path, namespace: str,
-                 command: list[str] | None = None, params_file: Path = PARAMS_FILE) -> None:
-        args = [*(command or _command()), "--ros-args", "--params-file", str(params_file)]  # YAML, then -p
-        args += ["-r", f"__ns:={namespace}"]  # relative names only: foreign traffic on the domain stays out
-        for k, v in params.items():
-            args += ["-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"]
-        self.log = log
-        self._out = open(log, "w")  # noqa: SIM115
-        self.proc = subprocess.Popen(args, env=env, stdout=self._out, stderr=subprocess.STDOUT, text=True)
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def output(self) -> str:
-        self._out.flush()
-        return self.log.read_text()[-4000:]
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=10)
-        self._out.close()
 
 
 class Client:
@@ -194,13 +152,15 @@ class Client:
 @pytest.fixture
 def ros(ros_env: dict[str, str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Any]:
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # for the in-process participant
-    procs: list[Proc] = []
+    procs: list[NodeProcess] = []
     namespace = f"/policy_test_{os.getpid()}_{next(_counter)}"
     client = Client(int(ros_env["ROS_DOMAIN_ID"]), "client", namespace)
 
-    def start(params: dict[str, Any], **kwargs: Any) -> Proc:
+    def start(params: dict[str, Any], **kwargs: Any) -> NodeProcess:
         client.listen(bool(params.get("cmd_vel_stamped", True)))
-        proc = Proc(params, ros_env, tmp_path / f"node{len(procs)}.log", namespace, **kwargs)
+        command, params_file = kwargs.get("command") or _command(), kwargs.get("params_file", PARAMS_FILE)
+        log = tmp_path / f"node{len(procs)}.log"
+        proc = NodeProcess(command, params_file, params, ros_env, log, namespace)
         procs.append(proc)
         return proc
 
@@ -381,8 +341,7 @@ def test_closed_loop_with_sim_node(ros, tmp_path: Path) -> None:
     start, client = ros
     ckpt = tmp_path / "actor.safetensors"
     ckpt.write_bytes(payload(seed=6, version=1))
-    sim_exe = REPO_ROOT / "ros_ws" / "install" / "uav_sim" / "lib" / "uav_sim" / "sim_node"
-    sim_cmd = [str(sim_exe)] if sim_exe.is_file() else [sys.executable, "-m", "uav_sim.sim_node"]
+    sim_cmd = node_command("uav_sim", "sim_node")
     period_ns = NS // 4
     sim = start({"image_width": 32, "image_height": 32, "seed": 0, "auto_reset": True, "max_steps": 30},
                 command=sim_cmd, params_file=REPO_ROOT / "ros_ws/src/uav_sim/config/sim_node.yaml")

@@ -10,7 +10,6 @@ import itertools
 import math
 import os
 import subprocess
-import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -24,64 +23,23 @@ from dacsac_interfaces.msg import StepInfo  # noqa: E402
 from dacsac_interfaces.srv import Reset  # noqa: E402
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
+from node_procs import NS, NodeProcess, node_command, reliable, stamp_ns  # noqa: E402
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import SetParameters  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy  # noqa: E402
+from rclpy.qos import QoSProfile  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-EXE = REPO_ROOT / "ros_ws" / "install" / "uav_sim" / "lib" / "uav_sim" / "sim_node"
-NS = 1_000_000_000
 _counter = itertools.count()
 PARAMS_FILE = REPO_ROOT / "ros_ws" / "src" / "uav_sim" / "config" / "sim_node.yaml"
 
 
 def _command() -> list[str]:
-    """What `ros2 run uav_sim sim_node` runs (the colcon-installed script), else the module."""
-    return [str(EXE)] if EXE.is_file() else [sys.executable, "-m", "uav_sim.sim_node"]
-
-
-def reliable(depth: int, latched: bool = False) -> QoSProfile:
-    durability = QoSDurabilityPolicy.TRANSIENT_LOCAL if latched else QoSDurabilityPolicy.VOLATILE
-    return QoSProfile(depth=depth, reliability=QoSReliabilityPolicy.RELIABLE, durability=durability)
-
-
-def stamp_ns(stamp: Any) -> int:
-    return int(stamp.sec) * NS + int(stamp.nanosec)
-
-
-class Proc:
-    """A node process whose output is kept for failure messages; killed at the end."""
-
-    def __init__(self, params: dict[str, Any], env: dict[str, str], log: Path, namespace: str) -> None:
-        args = [*_command(), "--ros-args", "--params-file", str(PARAMS_FILE)]  # shipped YAML, then -p
-        args += ["-r", f"__ns:={namespace}"]  # relative names only: foreign traffic on the domain stays out
-        for k, v in params.items():
-            args += ["-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"]
-        self.log = log
-        self._out = open(log, "w")  # noqa: SIM115
-        self.proc = subprocess.Popen(args, env=env, stdout=self._out, stderr=subprocess.STDOUT, text=True)
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def output(self) -> str:
-        self._out.flush()
-        return self.log.read_text()[-4000:]
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=10)
-        self._out.close()
+    return node_command("uav_sim", "sim_node")
 
 
 class Client:
@@ -128,10 +86,11 @@ class Client:
 def ros(ros_env: dict[str, str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Any]:
     """(start(params) -> Proc, Client) on the test's own domain; everything is stopped afterwards."""
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # for the in-process participant
-    procs: list[Proc] = []
+    procs: list[NodeProcess] = []
 
-    def start(params: dict[str, Any]) -> Proc:
-        proc = Proc(params, ros_env, tmp_path / f"sim{len(procs)}.log", namespace)
+    def start(params: dict[str, Any]) -> NodeProcess:
+        log = tmp_path / f"sim{len(procs)}.log"
+        proc = NodeProcess(_command(), PARAMS_FILE, params, ros_env, log, namespace)
         procs.append(proc)
         return proc
 

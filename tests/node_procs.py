@@ -1,0 +1,61 @@
+"""Helpers the node tests share: the command `ros2 run` would execute, QoS shorthands, and a node
+subprocess whose output is kept for failure messages and which is always stopped."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+NS = 1_000_000_000
+
+
+def node_command(package: str, executable: str) -> list[str]:
+    """What `ros2 run <package> <executable>` runs (the colcon-installed script), else the module."""
+    exe = REPO_ROOT / "ros_ws" / "install" / package / "lib" / package / executable
+    return [str(exe)] if exe.is_file() else [sys.executable, "-m", f"{package}.{executable}"]
+
+
+def reliable(depth: int, latched: bool = False) -> QoSProfile:
+    durability = QoSDurabilityPolicy.TRANSIENT_LOCAL if latched else QoSDurabilityPolicy.VOLATILE
+    return QoSProfile(depth=depth, reliability=QoSReliabilityPolicy.RELIABLE, durability=durability)
+
+
+def stamp_ns(stamp: Any) -> int:
+    """builtin_interfaces/Time as integer nanoseconds."""
+    return int(stamp.sec) * NS + int(stamp.nanosec)
+
+
+class NodeProcess:
+    """A node process started as `<command> --ros-args --params-file <yaml> -r __ns:=<ns> -p k:=v ...`."""
+
+    def __init__(self, command: list[str], params_file: Path, params: dict[str, Any], env: dict[str, str],
+                 log: Path, namespace: str) -> None:
+        args = [*command, "--ros-args", "--params-file", str(params_file)]  # shipped YAML, then -p
+        args += ["-r", f"__ns:={namespace}"]  # relative names only: foreign traffic on the domain stays out
+        for k, v in params.items():
+            args += ["-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"]
+        self.log = log
+        self._out = open(log, "w")  # noqa: SIM115 - closed in stop()
+        self.proc = subprocess.Popen(args, env=env, stdout=self._out, stderr=subprocess.STDOUT, text=True)
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def output(self) -> str:
+        self._out.flush()
+        return self.log.read_text()[-4000:]
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=10)
+        self._out.close()
