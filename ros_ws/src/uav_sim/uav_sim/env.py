@@ -67,6 +67,20 @@ def resolve_world(world: str | World, obstacle_order: str | None) -> World:
     return world if isinstance(world, World) else load_world(world, obstacle_order)
 
 
+WorldSpec = tuple[Any, Any]  # (world name / path / World, obstacle order or None)
+
+
+def apply_world_options(core: CorridorBatch, spec: WorldSpec, options: dict[str, Any]) -> WorldSpec:
+    """Switch ``core`` to the world named by reset ``options`` ("world", "obstacle_order"), loading it
+    only when it differs from ``spec``; return the spec now in force."""
+    if "world" not in options and "obstacle_order" not in options:
+        return spec
+    new = (options.get("world", spec[0]), options.get("obstacle_order", spec[1]))
+    if new != spec:
+        core.set_world(resolve_world(*new))
+    return new
+
+
 def action_to_command(action: Any, config: EnvConfig) -> NDArray[np.float64]:
     """Map one action (Box array or Discrete index) to a [v, yaw rate] command (may be non-finite)."""
     if config.action_mode == "discrete":
@@ -109,15 +123,7 @@ class CorridorEnv(gym.Env):
         if seed is None and self._init_seed is not None:
             seed, self._init_seed = self._init_seed, None
         super().reset(seed=seed)
-        options = options or {}
-        if "world" in options or "obstacle_order" in options:
-            spec = (
-                options.get("world", self._world_spec[0]),
-                options.get("obstacle_order", self._world_spec[1]),
-            )
-            if spec != self._world_spec:
-                self._core.set_world(resolve_world(*spec))
-                self._world_spec = spec
+        self._world_spec = apply_world_options(self._core, self._world_spec, options or {})
         self._core.reset_one(0, self.np_random)
         self._needs_reset = False
         self._trajectory = [tuple(self._core.drones.pos[0, :2])]

@@ -19,7 +19,7 @@ from gymnasium.vector.utils import batch_space
 
 from uav_sim.batch import CorridorBatch
 from uav_sim.config import EnvConfig
-from uav_sim.env import action_to_command, make_spaces, resolve_world
+from uav_sim.env import action_to_command, apply_world_options, make_spaces, resolve_world
 from uav_sim.world import World
 
 
@@ -60,15 +60,7 @@ class CorridorVectorEnv(gym.vector.VectorEnv):
                 else [int(seed) + i for i in range(self.num_envs)]
             )
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
-        options = options or {}
-        if "world" in options or "obstacle_order" in options:
-            spec = (
-                options.get("world", self._world_spec[0]),
-                options.get("obstacle_order", self._world_spec[1]),
-            )
-            if spec != self._world_spec:
-                self._core.set_world(resolve_world(*spec))
-                self._world_spec = spec
+        self._world_spec = apply_world_options(self._core, self._world_spec, options or {})
         for i in range(self.num_envs):
             self._core.reset_one(i, self._rngs[i])
         return self._observe(np.arange(self.num_envs)), self._infos(np.arange(self.num_envs))
