@@ -40,6 +40,7 @@ import signal
 import sys
 import threading
 import time
+import traceback
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -778,7 +779,12 @@ def main(args: list[str] | None = None) -> int:
         node = TrainerNode()
         executor.add_node(node)
         while not stop.is_set() and not node.finished and rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
+            try:
+                executor.spin_once(timeout_sec=0.05)
+            except (KeyboardInterrupt, ExternalShutdownException):
+                raise
+            except Exception:  # a callback failed: log it and keep training, never die on a message
+                node.get_logger().error("callback raised; continuing:\n" + traceback.format_exc())
     except (ValueError, TypeError) as exc:
         rclpy.logging.get_logger("trainer_node").fatal(f"cannot start: {exc}")
         code = 2
