@@ -415,6 +415,9 @@ class TrainerNode(Node):
             wait = float(self.p["wait_for_policy_s"])
             if wait > 0 and link.policy_version is None and now - self.started < wait:
                 return  # give the policy node time to load the weights pushed at start-up
+            if (link.first_reset and wait > 0 and now - self.started < wait
+                    and not all(self._ready_to_start(lk) for lk in self.links)):
+                return  # the first episodes of all simulators start together, so each one contributes
             if link.policy_version is None and wait > 0:
                 self._warn(f"policy_{link.ns}", f"[{link.label}] no policy node reported weights within "
                            f"{wait:.0f} s; resetting anyway")
@@ -429,6 +432,11 @@ class TrainerNode(Node):
                 self._send_reset(link)
         if link.state == "running":
             self._collect_episodes(link, now)
+
+    @staticmethod
+    def _ready_to_start(link: SimLink) -> bool:
+        """The simulator serves reset and its policy node has reported loaded weights."""
+        return link.reset_client.service_is_ready() and link.policy_version is not None
 
     def _send_reset(self, link: SimLink) -> None:
         if not link.counted:
