@@ -25,6 +25,7 @@ setup: $(BUILD_STAMP)
 
 $(DEPS_STAMP): requirements/base.txt requirements/ros-build.txt requirements/constraints.txt
 	@command -v $(PYTHON) >/dev/null || { echo "setup: $(PYTHON) not found; install Python 3.11" >&2; exit 1; }
+	@command -v cmake >/dev/null || { echo "setup: cmake not found; install CMake >= 3.8 (dacsac_interfaces)" >&2; exit 1; }
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -r requirements/base.txt -r requirements/ros-build.txt -c requirements/constraints.txt
