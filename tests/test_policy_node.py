@@ -11,7 +11,7 @@ import math
 import os
 import subprocess
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -26,8 +26,7 @@ from dacsac_policy.policy import Policy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
-from node_procs import NS, NodeProcess, node_command, reliable, stamp_ns  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from node_procs import NS, NodeProcess, Participant, node_command, reliable, stamp_ns  # noqa: E402
 from sensor_msgs.msg import Image  # noqa: E402
 from std_msgs.msg import Bool  # noqa: E402
 
@@ -54,15 +53,11 @@ def payload(seed: int, version: int) -> bytes:
     return policy.to_weights()
 
 
-class Client:
+class Client(Participant):
     """The test's participant: sim side (depth, odom, goal), trainer side (weights); records cmd_vel."""
 
     def __init__(self, domain_id: int, name: str, namespace: str) -> None:
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node(name, namespace=namespace, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__(domain_id, name, namespace)
         self.cmds: list[Any] = []
         self.diags: list[DiagnosticArray] = []
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diags.append, 10)
@@ -81,18 +76,6 @@ class Client:
             self.node.create_subscription(TwistStamped if stamped else Twist, "cmd_vel", self.cmds.append,
                                           reliable(50))
             self._listening = True
-
-    def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str = "") -> None:
-        deadline = time.monotonic() + timeout
-        while not predicate():
-            if time.monotonic() > deadline:
-                raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-            self.executor.spin_once(timeout_sec=0.02)
-
-    def spin_for(self, seconds: float) -> None:
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.02)
 
     def answers(self, key: int) -> list[TwistStamped]:
         return [m for m in self.cmds if stamp_ns(m.header.stamp) == key]
@@ -143,10 +126,6 @@ class Client:
         self.spin_until(lambda: self.answers(key), timeout, what or f"cmd_vel stamped {key}")
         return self.answers(key)[0]
 
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
 
 
 @pytest.fixture

@@ -23,10 +23,9 @@ from dacsac_interfaces.msg import StepInfo  # noqa: E402
 from dacsac_interfaces.srv import Reset  # noqa: E402
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
-from node_procs import NS, NodeProcess, node_command, reliable, stamp_ns  # noqa: E402
+from node_procs import NS, NodeProcess, Participant, node_command, reliable, stamp_ns  # noqa: E402
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import SetParameters  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
@@ -42,15 +41,11 @@ def _command() -> list[str]:
     return node_command("uav_sim", "sim_node")
 
 
-class Client:
+class Client(Participant):
     """The test's own ROS participant: subscribers that record, spin helpers."""
 
     def __init__(self, domain_id: int, name: str, namespace: str) -> None:
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node(name, namespace=namespace, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__(domain_id, name, namespace)
         self.got: dict[str, list[Any]] = {}
 
     def record(self, msg_type: Any, topic: str, qos: QoSProfile | int = 10) -> list[Any]:
@@ -58,28 +53,12 @@ class Client:
         self.node.create_subscription(msg_type, topic, box.append, qos)
         return box
 
-    def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str = "") -> None:
-        deadline = time.monotonic() + timeout
-        while not predicate():
-            if time.monotonic() > deadline:
-                raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-            self.executor.spin_once(timeout_sec=0.02)
-
-    def spin_for(self, seconds: float) -> None:
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.02)
-
     def call(self, client: Any, request: Any, timeout: float = 20.0) -> Any:
         self.spin_until(client.service_is_ready, timeout, f"service {client.srv_name}")
         future = client.call_async(request)
         self.spin_until(future.done, timeout, f"response of {client.srv_name}")
         return future.result()
 
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
 
 
 @pytest.fixture
