@@ -183,31 +183,28 @@ class Learner:
 
     def _episode_arrays(self, episode: list[Any]) -> EpisodeArrays:
         depths, states, actions, rewards, terms, valid = [], [], [], [], [], []
+
+        def push(obs: Any, action: np.ndarray, reward: float, terminated: bool, is_valid: bool) -> None:
+            x, s = self._split_obs(obs)
+            depths.append(x)
+            states.append(s)
+            actions.append(action)
+            rewards.append(reward)
+            terms.append(terminated)
+            valid.append(is_valid)
+
+        def close_chain(next_obs: Any) -> None:
+            """The frame after a chain's last transition: stored, never sampled as a transition."""
+            push(next_obs, np.zeros(actions[-1].shape, np.float32), 0.0, False, False)
+
         prev_next: Any = None
         for i, t in enumerate(episode):
             if i > 0 and not _same_obs(t.obs, prev_next):  # a gap: end the chain with its next frame
-                x, s = self._split_obs(prev_next)
-                depths.append(x)
-                states.append(s)
-                actions.append(np.zeros(actions[-1].shape, np.float32))
-                rewards.append(0.0)
-                terms.append(False)
-                valid.append(False)
-            x, s = self._split_obs(t.obs)
-            depths.append(x)
-            states.append(s)
-            actions.append(np.asarray(t.action, dtype=np.float32).reshape(-1))
-            rewards.append(float(t.reward))
-            terms.append(bool(t.terminated))
-            valid.append(True)
+                close_chain(prev_next)
+            push(t.obs, np.asarray(t.action, dtype=np.float32).reshape(-1), float(t.reward),
+                 bool(t.terminated), True)
             prev_next = t.next_obs
-        x, s = self._split_obs(prev_next)
-        depths.append(x)
-        states.append(s)
-        actions.append(np.zeros(actions[-1].shape, np.float32))
-        rewards.append(0.0)
-        terms.append(False)
-        valid.append(False)
+        close_chain(prev_next)
         return EpisodeArrays(
             depth=np.stack(depths),
             state=np.stack(states),
