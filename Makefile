@@ -9,7 +9,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 DEPS_STAMP := $(VENV)/.dacsac-deps
 BUILD_STAMP := ros_ws/install/.dacsac-build
-PKGS := uav_sim dacsac_policy dacsac_trainer
+PKGS := uav_sim dacsac_policy dacsac_trainer dacsac_drone
 # Every ROS process started from here keeps DDS discovery on this host (see docs/ros.md, scale-out).
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 WITH_ENV := source ./env.sh &&
@@ -33,8 +33,9 @@ $(DEPS_STAMP): requirements/base.txt requirements/ros-build.txt requirements/con
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation $(foreach p,$(PKGS),-e ros_ws/src/$(p))
 	touch $@
 
-$(BUILD_STAMP): $(DEPS_STAMP) $(WS_INPUTS)
-	$(WITH_ENV) cd ros_ws && colcon build --symlink-install --event-handlers console_cohesion- status-
+# scripts/build_workspace.sh is the one workspace build, shared with docker/Dockerfile.
+$(BUILD_STAMP): $(DEPS_STAMP) $(WS_INPUTS) scripts/build_workspace.sh
+	$(WITH_ENV) scripts/build_workspace.sh
 	touch $@
 
 train: setup
@@ -50,6 +51,9 @@ bench: setup
 
 lint: setup
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/hadolint --failure-threshold warning docker/Dockerfile
+	bash -n docker/*.sh scripts/*.sh
+	if command -v shellcheck >/dev/null; then shellcheck docker/*.sh scripts/*.sh; fi
 
 test: lint
 	$(WITH_ENV) python -m pytest $(PYTEST_ARGS)

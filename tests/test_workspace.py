@@ -12,10 +12,10 @@ from pathlib import Path
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-PYTHON_PACKAGES = ("uav_sim", "dacsac_policy", "dacsac_trainer")
+PYTHON_PACKAGES = ("uav_sim", "dacsac_policy", "dacsac_trainer", "dacsac_drone")
 ALL_PACKAGES = ("dacsac_interfaces", "dacsac_bringup", *PYTHON_PACKAGES)
 # Modules that adapt the core to ROS 2 and may import rclpy; everything else must not.
-ROS_MODULE_SUFFIXES = ("_node", ".stack", ".bench_ros", ".ros_io", ".cli")
+ROS_MODULE_SUFFIXES = ("_node", ".stack", ".bench_ros", ".ros_io", ".cli", ".mavlink_bridge")
 
 
 def _modules(package: str) -> list[str]:
@@ -106,7 +106,8 @@ def test_colcon_build_from_clean(tmp_path: Path) -> None:
     )
     assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-4000:]
     for package, exe in (("uav_sim", "sim_node"), ("dacsac_policy", "policy_node"),
-                         ("dacsac_trainer", "trainer_node"), ("dacsac_trainer", "dacsac")):
+                         ("dacsac_trainer", "trainer_node"), ("dacsac_trainer", "dacsac"),
+                         ("dacsac_drone", "mavlink_bridge")):
         assert (install / package / "lib" / package / exe).is_file(), f"{package}/{exe} not installed"
     for launch in ("train.launch.py", "fly.launch.py"):
         assert (install / "dacsac_bringup" / "share" / "dacsac_bringup" / "launch" / launch).is_file()

@@ -1,0 +1,374 @@
+"""ROS 2 node `mavlink_bridge`: cmd_vel -> MAVLink velocity setpoints, autopilot telemetry -> odom.
+
+Topics and services (relative names, so a namespace per vehicle works):
+  sub  cmd_vel         geometry_msgs/TwistStamped, base_link FLU (REP 103)   reliable, depth 10
+  sub  emergency_stop  std_msgs/Bool (true = stop)                           reliable, transient local
+  pub  odom            nav_msgs/Odometry, odom (ENU) -> base_link (FLU),    reliable, volatile, depth 10
+                       twist in base_link; stamped with the node clock on receipt
+  pub  /diagnostics    diagnostic_msgs/DiagnosticArray, every diagnostics_period (1 s)
+  srv  enable          std_srvs/SetBool: true = forward commands, false = hold
+
+odom is published reliable: a reliable writer matches both reliable readers (policy_node) and
+best-effort sensor-data readers (qos_profile_sensor_data), so either kind of consumer works.
+
+MAVLink (pymavlink, one connection `mavlink_url`):
+  out  SET_POSITION_TARGET_LOCAL_NED at setpoint_rate (>= 10 Hz, from a timer, whatever cmd_vel does),
+       frame MAV_FRAME_BODY_OFFSET_NED (or BODY_NED), type_mask 0x05C7: vx, vy, vz, yaw_rate only,
+       FRD signs (vx = x, vy = -y, vz = -z, yaw_rate = -wz)
+  out  HEARTBEAT at 1 Hz as MAV_TYPE_ONBOARD_CONTROLLER
+  in   HEARTBEAT, LOCAL_POSITION_NED, ATTITUDE or ATTITUDE_QUATERNION from target_system/component
+
+Safety (dacsac_drone.safety): the node starts in HOLD and sends zero-velocity setpoints only (so the
+pilot can switch PX4 to OFFBOARD or ArduPilot to GUIDED and the vehicle hovers); it never arms and
+never changes the flight mode. See docs/real_drone.md for the whole chain.
+
+Every callback is guarded: an exception from one message is logged (throttled) and counted, and the
+node keeps running.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.logging import get_logger
+from rclpy.node import Node
+from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
+from std_msgs.msg import Bool
+from std_srvs.srv import SetBool
+
+from dacsac_drone.frames import (
+    Quaternion,
+    VelocityCommand,
+    flu_to_frd_command,
+    odometry_from_ned,
+    quaternion_from_euler,
+)
+from dacsac_drone.link import MAV, SETPOINT_FRAMES, MavlinkLink, validate_url
+from dacsac_drone.safety import Geofence, Mode, SafetyConfig, SafetyGate
+
+HEARTBEAT_PERIOD_S = 1.0
+LOG_THROTTLE_S = 5.0
+
+
+def _floats(lo: float, hi: float) -> dict[str, Any]:
+    return {"floating_point_range": [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]}
+
+
+def _ints(lo: int, hi: int) -> dict[str, Any]:
+    return {"integer_range": [IntegerRange(from_value=lo, to_value=hi, step=1)]}
+
+
+# name: (default, description, range). All are read-only: the safety envelope is fixed per flight.
+PARAMETERS: dict[str, tuple[Any, str, dict[str, Any]]] = {
+    "mavlink_url": ("udpin:0.0.0.0:14540", "pymavlink connection: udpin:HOST:PORT, udpout:HOST:PORT, "
+                    "tcp:HOST:PORT or a serial device such as /dev/ttyACM0", {}),
+    "baud": (57600, "serial baud rate (serial URLs only)", _ints(1200, 4_000_000)),
+    "source_system": (1, "the bridge's MAVLink system id (usually the vehicle's)", _ints(1, 255)),
+    "source_component": (191, "the bridge's component id (191 = MAV_COMP_ID_ONBOARD_COMPUTER)",
+                         _ints(1, 255)),
+    "target_system": (1, "the autopilot's system id", _ints(1, 255)),
+    "target_component": (1, "the autopilot's component id (0 = any component of target_system)",
+                         _ints(0, 255)),
+    "setpoint_rate": (20.0, "Hz at which setpoints stream (PX4 offboard needs > 2 Hz)", _floats(10.0, 100.0)),
+    "setpoint_frame": ("body_offset_ned", "MAVLink velocity frame: body_offset_ned | body_ned", {}),
+    "stream_in_hold": (True, "in hold, stream zero-velocity setpoints (true) or heartbeats only", {}),
+    "cmd_timeout": (0.5, "s without cmd_vel after which the bridge commands zero velocity",
+                    _floats(0.05, 5.0)),
+    "autopilot_timeout": (3.0, "s without an autopilot heartbeat before the link counts as lost (-> hold)",
+                          _floats(0.5, 30.0)),
+    "odom_timeout": (0.5, "s without LOCAL_POSITION_NED before odometry counts as stale (-> zero)",
+                     _floats(0.05, 5.0)),
+    "fence_x_min": (-2.0, "geofence, odom ENU x min (m)", _floats(-1e4, 1e4)),
+    "fence_x_max": (30.0, "geofence, odom ENU x max (m)", _floats(-1e4, 1e4)),
+    "fence_y_min": (-5.0, "geofence, odom ENU y min (m)", _floats(-1e4, 1e4)),
+    "fence_y_max": (5.0, "geofence, odom ENU y max (m)", _floats(-1e4, 1e4)),
+    "altitude_min": (0.3, "lowest odom z (m above the autopilot's local origin)", _floats(-1e3, 1e3)),
+    "altitude_max": (3.0, "highest odom z (m above the autopilot's local origin)", _floats(-1e3, 1e3)),
+    "fence_horizon": (1.0, "s of look-ahead: a velocity that would cross a face within it is zeroed",
+                      _floats(0.0, 10.0)),
+    "max_horizontal_speed": (2.0, "limit on the horizontal speed (m/s)", _floats(0.0, 15.0)),
+    "max_vertical_speed": (1.0, "limit on |vz| (m/s)", _floats(0.0, 5.0)),
+    "max_yaw_rate": (1.0471975511965976, "limit on |yaw rate| (rad/s)", _floats(0.0, 6.3)),
+    "cmd_frame_id": ("base_link", "accepted cmd_vel header.frame_id (an empty frame_id is accepted too)", {}),
+    "odom_frame_id": ("odom", "header.frame_id of odom", {}),
+    "base_frame_id": ("base_link", "child_frame_id of odom", {}),
+    "poll_period": (0.005, "s between reads of the MAVLink connection", _floats(0.001, 0.1)),
+    "diagnostics_period": (1.0, "s between /diagnostics messages", _floats(0.1, 60.0)),
+}
+
+
+def validate_parameters(p: dict[str, Any]) -> str | None:
+    """Checks the descriptors cannot express; returns an error text or None."""
+    if p["setpoint_frame"] not in SETPOINT_FRAMES:
+        return f"setpoint_frame must be one of {sorted(SETPOINT_FRAMES)}, got {p['setpoint_frame']!r}"
+    return validate_url(p["mavlink_url"]) or safety_config(p).validate()
+
+
+def safety_config(p: dict[str, Any]) -> SafetyConfig:
+    fence = Geofence(p["fence_x_min"], p["fence_x_max"], p["fence_y_min"], p["fence_y_max"],
+                     p["altitude_min"], p["altitude_max"], p["fence_horizon"])
+    return SafetyConfig(fence, p["cmd_timeout"], p["autopilot_timeout"], p["odom_timeout"],
+                        p["max_horizontal_speed"], p["max_vertical_speed"], p["max_yaw_rate"])
+
+
+def _reliable(depth: int, latched: bool = False) -> QoSProfile:
+    durability = QoSDurabilityPolicy.TRANSIENT_LOCAL if latched else QoSDurabilityPolicy.VOLATILE
+    return QoSProfile(depth=depth, reliability=QoSReliabilityPolicy.RELIABLE, durability=durability)
+
+
+def _guarded(what: str) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """Wrap a callback: an exception is counted and logged, throttled per callback (rclpy throttles per
+    logger and call site, so each callback gets its own child logger), and never raised."""
+
+    def wrap(fn: Callable[..., Any]) -> Callable[..., Any]:
+        @functools.wraps(fn)
+        def run(self: MavlinkBridge, *args: Any) -> Any:
+            try:
+                return fn(self, *args)
+            except Exception as exc:
+                self.counters["errors"] += 1
+                self.last_error = f"{what}: {exc!r}"
+                if what not in self.error_loggers:
+                    self.error_loggers[what] = self.get_logger().get_child(what.replace(" ", "_"))
+                logger = self.error_loggers[what]
+                logger.error(f"{what} failed, continuing: {exc!r}", throttle_duration_sec=LOG_THROTTLE_S)
+                return None
+        return run
+    return wrap
+
+
+class MavlinkBridge(Node):
+    """Thin adapter: ROS messages and MAVLink messages in, SafetyGate decides, setpoints out."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("mavlink_bridge", **kwargs)
+        for name, (default, text, extra) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=True,
+                                                                      **extra))
+        self.p: dict[str, Any] = {name: self.get_parameter(name).value for name in PARAMETERS}
+        error = validate_parameters(self.p)
+        if error:
+            raise ValueError(error)
+        self.gate = SafetyGate(safety_config(self.p))
+        self.frame = SETPOINT_FRAMES[self.p["setpoint_frame"]]
+        self.counters = {name: 0 for name in (
+            "setpoints_sent", "motion_setpoints_sent", "heartbeats_sent", "heartbeats_received",
+            "odom_published", "cmd_received", "cmd_rejected", "fence_limited", "mavlink_bad_data",
+            "errors")}
+        self.last_error = ""
+        self.error_loggers: dict[str, Any] = {}
+        self._attitude: tuple[Quaternion, tuple[float, float, float]] | None = None
+        self._autopilot = "unknown"
+        self._last_decision = self.gate.update(time.monotonic())
+        self._was_link_alive = False
+
+        try:
+            p = self.p
+            self.link = MavlinkLink(p["mavlink_url"], p["source_system"], p["source_component"],
+                                    p["target_system"], p["target_component"], p["baud"])
+        except OSError as exc:
+            raise ValueError(f"mavlink_url {self.p['mavlink_url']!r}: cannot open: {exc}") from exc
+
+        self.odom_pub = self.create_publisher(Odometry, "odom", _reliable(10))
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(TwistStamped, "cmd_vel", self._on_cmd_vel, _reliable(10))
+        self.create_subscription(Bool, "emergency_stop", self._on_estop, _reliable(1, latched=True))
+        self.create_service(SetBool, "enable", self._on_enable)
+        self.create_timer(self.p["poll_period"], self._poll_mavlink)
+        self.create_timer(1.0 / self.p["setpoint_rate"], self._send_setpoint)
+        self.create_timer(HEARTBEAT_PERIOD_S, self._send_heartbeat)
+        self.create_timer(self.p["diagnostics_period"], self._publish_diagnostics)
+        self.get_logger().info(
+            f"mavlink_bridge on {self.p['mavlink_url']} -> system {self.p['target_system']}, "
+            f"setpoints {self.p['setpoint_rate']:g} Hz in {self.p['setpoint_frame']}; HOLD until 'enable'")
+
+    # ROS inputs -----------------------------------------------------------------------------------
+    @_guarded("cmd_vel")
+    def _on_cmd_vel(self, msg: TwistStamped) -> None:
+        self.counters["cmd_received"] += 1
+        t = msg.twist
+        cmd = VelocityCommand(float(t.linear.x), float(t.linear.y), float(t.linear.z), float(t.angular.z))
+        frame_ok = msg.header.frame_id in ("", self.p["cmd_frame_id"])
+        if not self.gate.on_command(time.monotonic(), cmd if frame_ok else VelocityCommand(
+                math.nan, 0.0, 0.0, 0.0)):
+            self.counters["cmd_rejected"] += 1
+            why = "non-finite values" if frame_ok else f"frame_id {msg.header.frame_id!r}"
+            self.last_error = f"cmd_vel rejected ({why}): zero velocity"
+            self.get_logger().warning(self.last_error, throttle_duration_sec=LOG_THROTTLE_S)
+
+    @_guarded("emergency_stop")
+    def _on_estop(self, msg: Bool) -> None:
+        before = self.gate.mode
+        self.gate.set_emergency_stop(bool(msg.data))
+        if self.gate.mode is not before:
+            self.get_logger().warning(f"{self.gate.last_event} (mode {self.gate.mode.value})")
+            self._send_setpoint()  # stop now, not one setpoint period later
+
+    def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        try:
+            accepted, text = self.gate.request_enable(time.monotonic(), bool(request.data))
+            response.success, response.message = accepted, text
+        except Exception as exc:  # a service must answer
+            response.success, response.message = False, f"error: {exc!r}"
+        self.get_logger().info(f"enable({request.data}): {response.message}")
+        return response
+
+    # MAVLink --------------------------------------------------------------------------------------
+    @_guarded("mavlink poll")
+    def _poll_mavlink(self) -> None:
+        for msg in self.link.drain():
+            self._handle_mavlink(msg)
+
+    @_guarded("mavlink message")
+    def _handle_mavlink(self, msg: Any) -> None:
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
+            self.counters["mavlink_bad_data"] += 1
+            return
+        if not self.link.is_from_target(msg):
+            return
+        now = time.monotonic()
+        if kind == "HEARTBEAT":
+            if msg.autopilot == MAV.MAV_AUTOPILOT_INVALID:
+                return  # a GCS or companion sharing the system id, not the autopilot
+            self.counters["heartbeats_received"] += 1
+            self.gate.on_heartbeat(now)
+            self._autopilot = (f"autopilot {msg.autopilot} type {msg.type} base_mode {msg.base_mode} "
+                               f"custom_mode {msg.custom_mode}")
+        elif kind == "ATTITUDE":
+            q = quaternion_from_euler(msg.roll, msg.pitch, msg.yaw)
+            self._attitude = (q, (msg.rollspeed, msg.pitchspeed, msg.yawspeed))
+        elif kind == "ATTITUDE_QUATERNION":
+            q = (msg.q1, msg.q2, msg.q3, msg.q4)
+            self._attitude = (q, (msg.rollspeed, msg.pitchspeed, msg.yawspeed))
+        elif kind == "LOCAL_POSITION_NED" and self._attitude is not None:
+            self._publish_odom(now, msg)
+
+    def _publish_odom(self, now: float, msg: Any) -> None:
+        q_ned, rates = self._attitude
+        odom = odometry_from_ned((msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz), q_ned, rates)
+        if not all(math.isfinite(v) for v in (*odom.position, *odom.linear, *odom.angular)):
+            raise ValueError(f"non-finite LOCAL_POSITION_NED / attitude: {odom}")
+        out = Odometry()
+        out.header.stamp = self.get_clock().now().to_msg()
+        out.header.frame_id, out.child_frame_id = self.p["odom_frame_id"], self.p["base_frame_id"]
+        pose, twist = out.pose.pose, out.twist.twist
+        pose.position.x, pose.position.y, pose.position.z = odom.position
+        o = pose.orientation
+        o.w, o.x, o.y, o.z = odom.orientation
+        twist.linear.x, twist.linear.y, twist.linear.z = odom.linear
+        twist.angular.x, twist.angular.y, twist.angular.z = odom.angular
+        self.odom_pub.publish(out)
+        self.counters["odom_published"] += 1
+        self.gate.on_odometry(now, odom.position, odom.yaw)
+
+    @_guarded("setpoint")
+    def _send_setpoint(self) -> None:
+        now = time.monotonic()
+        before = self.gate.mode
+        decision = self.gate.update(now)
+        if self.gate.mode is not before:
+            self.get_logger().error(self.gate.last_event)
+        alive = self.gate.link_alive(now)
+        if alive != self._was_link_alive:
+            self._was_link_alive = alive
+            log = self.get_logger().info if alive else self.get_logger().error
+            log(f"autopilot link {'up' if alive else 'lost'}")
+        if decision.fenced:
+            self.counters["fence_limited"] += 1
+            self.get_logger().warning(f"geofence cut the command on {','.join(decision.fenced)}",
+                                      throttle_duration_sec=LOG_THROTTLE_S)
+        self._last_decision = decision
+        if self.gate.mode is Mode.HOLD and not self.p["stream_in_hold"]:
+            return
+        self.link.send_velocity(flu_to_frd_command(decision.command), self.frame)
+        self.counters["setpoints_sent"] += 1
+        if not decision.command.is_zero():
+            self.counters["motion_setpoints_sent"] += 1
+
+    @_guarded("heartbeat")
+    def _send_heartbeat(self) -> None:
+        self.link.send_heartbeat()
+        self.counters["heartbeats_sent"] += 1
+
+    # diagnostics ----------------------------------------------------------------------------------
+    @_guarded("diagnostics")
+    def _publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        ages = self.gate.ages(now)
+        decision = self._last_decision
+        status = DiagnosticStatus()
+        status.name = f"{self.get_name()}: autopilot bridge"
+        status.hardware_id = self.get_fully_qualified_name()
+        if not self.gate.link_alive(now):
+            status.level, status.message = DiagnosticStatus.ERROR, "no autopilot heartbeat: hold"
+        elif self.gate.mode is Mode.EMERGENCY_STOP:
+            status.level, status.message = DiagnosticStatus.WARN, "emergency stop engaged"
+        elif decision.fenced or (ages["odom"] is not None and not self.gate.inside_fence()):
+            status.level, status.message = DiagnosticStatus.WARN, "at or outside the geofence"
+        elif self.gate.mode is Mode.HOLD:
+            status.level, status.message = DiagnosticStatus.OK, "hold (zero velocity) until enabled"
+        else:
+            status.level, status.message = DiagnosticStatus.OK, decision.reason
+        values = {
+            "state": self.gate.mode.value,
+            "output": decision.reason,
+            "fenced_axes": ",".join(decision.fenced),
+            "link_alive": str(self.gate.link_alive(now)).lower(),
+            **{f"{k}_age_s": ("never" if v is None else f"{v:.3f}") for k, v in ages.items()},
+            "autopilot": self._autopilot,
+            "last_event": self.gate.last_event,
+            "last_error": self.last_error,
+            **{k: str(v) for k, v in self.counters.items()},
+        }
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [status]
+        self.diag_pub.publish(msg)
+
+    def destroy_node(self) -> None:
+        link = getattr(self, "link", None)
+        if link is not None:
+            link.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """`ros2 run dacsac_drone mavlink_bridge`: 0 after Ctrl-C / SIGTERM, 2 on a bad parameter."""
+    rclpy.init(args=args)
+    try:
+        return _serve()
+    finally:
+        rclpy.try_shutdown()
+
+
+def _serve() -> int:
+    try:
+        node = MavlinkBridge()
+    except (ValueError, ParameterException) as exc:
+        get_logger("mavlink_bridge").fatal(f"invalid parameter: {exc}")
+        return 2
+    try:
+        rclpy.spin(node)  # callbacks are guarded: nothing a message does escapes them
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
