@@ -20,6 +20,7 @@ Every module here works on tensors only; nothing depends on the simulator or the
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -72,6 +73,8 @@ class ActorConfig:
     kind: "gaussian" (SAC, tanh-squashed), "deterministic" (TD3) or "categorical" (SAC-Discrete).
     action_low / action_high: physical bounds (m/s, rad/s) for continuous kinds.
     n_actions: number of discrete actions for "categorical" (forward, left, right).
+    Bounds are kept at float32 precision, the precision the network computes and a payload stores
+    them in, so a config read back from any payload equals the one that made it.
     """
 
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
@@ -84,8 +87,8 @@ class ActorConfig:
     def __post_init__(self) -> None:
         if isinstance(self.encoder, dict):
             self.encoder = EncoderConfig(**self.encoder)
-        self.action_low = tuple(float(v) for v in self.action_low)
-        self.action_high = tuple(float(v) for v in self.action_high)
+        self.action_low = tuple(_float32(v) for v in self.action_low)
+        self.action_high = tuple(_float32(v) for v in self.action_high)
         if self.kind not in ("gaussian", "deterministic", "categorical"):
             raise ValueError(
                 f"ActorConfig.kind must be gaussian, deterministic or categorical, got {self.kind!r}"
@@ -112,6 +115,11 @@ class ActorConfig:
         d = dict(d)
         d["encoder"] = EncoderConfig(**d.get("encoder", {}))
         return ActorConfig(**d)
+
+
+def _float32(value: float) -> float:
+    """``value`` rounded to the nearest float32, as a Python float."""
+    return struct.unpack("<f", struct.pack("<f", float(value)))[0]
 
 
 class ConvSelfAttention(nn.Module):

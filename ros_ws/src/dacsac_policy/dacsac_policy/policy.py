@@ -5,6 +5,7 @@ Used by policy_node, evaluation and export. No trainer or simulator imports.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -12,7 +13,7 @@ import numpy as np
 import torch
 
 from dacsac_policy.networks import Actor, ActorConfig, squashed_gaussian_sample
-from dacsac_policy.preprocess import depth_to_input
+from dacsac_policy.preprocess import INVALID_RULES, depth_to_input
 from dacsac_policy.weights import (
     WeightsError,
     check_version,
@@ -22,6 +23,7 @@ from dacsac_policy.weights import (
 )
 
 DEFAULT_MAX_RANGE_M = 20.0  # uav_sim EnvConfig.max_range; used when a payload names none
+DEFAULT_FOV_DEG = (90.0, 90.0)  # uav_sim EnvConfig: hfov 90 deg, square image; payloads without "fov_deg"
 
 
 class Policy:
@@ -31,7 +33,9 @@ class Policy:
     no-return pixels may be NaN/0/inf) and the heading state (cos, sin), and returns a float32 array
     ``[forward speed m/s, yaw rate rad/s]`` (continuous) or an int action index (discrete).
     ``version`` is the weight version loaded; ``load_weights`` swaps in a newer payload after
-    validating it, leaving the old weights in place on any error.
+    validating it, leaving the old weights in place on any error. ``fov_deg`` is the (horizontal,
+    vertical) field of view of the camera the actor was trained with; ``invalid_depth`` the rule for
+    REP 118 invalid pixels (dacsac_policy.preprocess: fill, near or far).
     """
 
     def __init__(
@@ -41,9 +45,15 @@ class Policy:
         version: int = 0,
         max_range_m: float = DEFAULT_MAX_RANGE_M,
         seed: int | None = None,
+        fov_deg: tuple[float, float] = DEFAULT_FOV_DEG,
+        invalid_depth: str = "fill",
     ) -> None:
+        if invalid_depth not in INVALID_RULES:
+            raise ValueError(f"invalid_depth must be one of {INVALID_RULES}, got {invalid_depth!r}")
         self.config = config
         self.max_range_m = float(max_range_m)
+        self.fov_deg = (float(fov_deg[0]), float(fov_deg[1]))
+        self.invalid_depth = invalid_depth
         self.version = int(version)
         self.actor = Actor(config).eval()
         for p in self.actor.parameters():
@@ -65,7 +75,8 @@ class Policy:
         except (TypeError, ValueError) as exc:
             raise WeightsError(f"weights payload has an invalid actor config: {exc}") from exc
         max_range = float(meta.get("max_range_m", DEFAULT_MAX_RANGE_M))
-        return cls(cfg, state, version=meta["version"], max_range_m=max_range, seed=seed)
+        return cls(cfg, state, version=meta["version"], max_range_m=max_range, seed=seed,
+                   fov_deg=_fov_of(meta))
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, seed: int | None = None) -> Policy:
@@ -87,14 +98,19 @@ class Policy:
 
     def to_weights(self) -> bytes:
         """This policy as a payload (config, version, max range)."""
-        meta = {"version": self.version, "config": self.config.to_dict(), "max_range_m": self.max_range_m}
+        meta = {"version": self.version, "config": self.config.to_dict(), "max_range_m": self.max_range_m,
+                "fov_deg": list(self.fov_deg)}
         return encode_weights(self.actor.state_dict(), meta)
 
     def load_weights(self, payload: bytes, require_newer: bool = True) -> int:
         """Validate and swap in new weights; return the new version. Raises WeightsError, keeping the
         current weights, if the payload is garbage, its config or shapes differ, or it is not newer."""
         state, meta = decode_weights(payload)
-        if meta.get("config") != self.config.to_dict():
+        try:
+            same = ActorConfig.from_dict(meta["config"]).to_dict() == self.config.to_dict()
+        except (KeyError, TypeError, ValueError):
+            same = False
+        if not same:
             raise WeightsError("weights payload was made for a different actor config")
         check_version(meta["version"], self.version if require_newer else None)
         validate_state_dict(state, self.actor)
@@ -109,7 +125,8 @@ class Policy:
     # acting -----------------------------------------------------------------------------------
     def prepare(self, depth_m: np.ndarray, state: Any = None) -> tuple[torch.Tensor, torch.Tensor | None]:
         """Depth metres + state -> batched network tensors (1, 1, S, S), (1, state_dim) or None."""
-        x = torch.from_numpy(depth_to_input(depth_m, self.config.encoder.input_size, self.max_range_m))[None]
+        x = depth_to_input(depth_m, self.config.encoder.input_size, self.max_range_m, self.invalid_depth)
+        x = torch.from_numpy(x)[None]
         if self.config.encoder.state_dim == 0:
             return x, None
         if state is None:
@@ -136,3 +153,17 @@ class Policy:
             eps = torch.randn(mean.shape, generator=self._gen)
             a, _ = squashed_gaussian_sample(mean, log_std, eps)
         return actor.to_physical(a)[0].numpy().astype(np.float32)
+
+
+def _fov_of(meta: dict[str, Any]) -> tuple[float, float]:
+    """(hfov, vfov) in degrees from a payload's meta; DEFAULT_FOV_DEG when it has none."""
+    fov = meta.get("fov_deg")
+    if fov is None:
+        return DEFAULT_FOV_DEG
+    try:
+        h, v = (float(x) for x in (json.loads(fov) if isinstance(fov, str) else fov))
+    except (TypeError, ValueError) as exc:  # json.JSONDecodeError is a ValueError
+        raise WeightsError(f"weights payload has an invalid fov_deg {fov!r}") from exc
+    if not (0.0 < h < 180.0 and 0.0 < v < 180.0):
+        raise WeightsError(f"weights payload fov_deg {fov!r} is outside (0, 180) degrees")
+    return h, v

@@ -109,3 +109,24 @@ def test_export_gives_same_actions(tmp_path, kind):
         with torch.no_grad():
             exported = module(x, s)[0].numpy()
         np.testing.assert_allclose(exported, policy.act(depth, state), rtol=1e-5, atol=1e-6)
+
+
+def test_committed_actor_accepts_pushes_with_float64_bounds():
+    """A node started from the committed payload (float32-rounded bounds in its JSON) takes the
+    trainer's pushes, whose config the learner builds from float64 bounds (math.radians(60))."""
+    import json
+    import math
+    from pathlib import Path
+
+    committed = Path(__file__).resolve().parents[4] / "models" / "dacsac_env12_actor.safetensors"
+    policy = Policy.from_checkpoint(committed)
+    assert policy.config.action_high[1] != math.radians(60)  # float32-rounded on the way in
+    state = policy.actor.state_dict()
+    cfg64 = {**policy.config.to_dict(), "action_low": [0.5, -math.radians(60)],
+             "action_high": [2.0, math.radians(60)]}
+    assert json.dumps(cfg64) != json.dumps(policy.config.to_dict())  # the texts differ ...
+    pushed = encode_weights(state, {"version": policy.version + 1, "config": cfg64, "max_range_m": 20.0})
+    assert policy.load_weights(pushed) == policy.version  # ... and the push is still accepted
+    other = {**cfg64, "hidden_dim": cfg64["hidden_dim"] * 2}
+    with pytest.raises(WeightsError, match="different actor config"):
+        policy.load_weights(encode_weights(state, {"version": policy.version + 1, "config": other}))

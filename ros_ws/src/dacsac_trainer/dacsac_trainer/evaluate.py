@@ -19,7 +19,9 @@ from typing import Any
 import numpy as np
 import torch
 from dacsac_policy.policy import Policy
+from dacsac_policy.preprocess import INVALID_RULES
 from dacsac_policy.weights import WeightsError
+from uav_sim.depth import DepthNoise
 
 from dacsac_trainer.checkpoint import read_checkpoint
 from dacsac_trainer.config import TrainConfig
@@ -136,6 +138,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--config", type=Path, help="config for the env overrides (default: the checkpoint's)"
     )
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    parser.add_argument(
+        "--noise", type=parse_noise, default=None, metavar="K=V[,K=V]",
+        help="simulated depth-sensor noise (uav_sim DepthNoise fields), e.g. std_rel=0.03,dropout=0.05",
+    )
+    parser.add_argument(
+        "--invalid-depth", choices=INVALID_RULES, default="fill",
+        help="how the policy reads invalid (REP 118) depth pixels (default fill; docs/real_drone.md)",
+    )
+
+
+def parse_noise(text: str) -> dict[str, float]:
+    """'std_rel=0.03,dropout=0.1' -> {'std_rel': 0.03, 'dropout': 0.1} (DepthNoise fields, checked)."""
+    out: dict[str, float] = {}
+    for item in filter(None, (p.strip() for p in text.split(","))):
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise argparse.ArgumentTypeError(f"noise item {item!r} is not KEY=VALUE")
+        try:
+            out[key.strip()] = float(value)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"noise {key!r}: {value!r} is not a number") from exc
+    try:
+        DepthNoise(**out)
+    except (TypeError, ValueError) as exc:
+        raise argparse.ArgumentTypeError(f"noise: {exc}") from exc
+    return out
 
 
 def _config_for(checkpoint: Path, config: Path | None) -> TrainConfig:
@@ -157,6 +185,9 @@ def main(args: argparse.Namespace) -> int:
     cfg = cfg.with_overrides(
         {"action_mode": "discrete" if policy.config.kind == "categorical" else "continuous"}
     )
+    policy.invalid_depth = args.invalid_depth
+    if args.noise is not None:
+        cfg = cfg.with_overrides({"env": {**cfg.env, "depth_noise": args.noise}})
     args.out.mkdir(parents=True, exist_ok=True)
     plan = PAPER_SUITE if args.suite == "paper" else [("", args.world, args.order)]
     results = []
@@ -170,7 +201,8 @@ def main(args: argparse.Namespace) -> int:
                 f"outcomes {b['outcomes']} mean reward {b['mean_reward']:.1f}"
             )
         print(f"{table:>3} {world:>6} {order or '':>5} average (eq. 10) {entry['average_success_rate']:.4f}")
-    report = {"checkpoint": str(args.checkpoint), "weights_version": policy.version, "results": results}
+    report = {"checkpoint": str(args.checkpoint), "weights_version": policy.version,
+              "depth_noise": args.noise or {}, "invalid_depth": args.invalid_depth, "results": results}
     text = json.dumps(report, indent=2)
     (args.out / "results.json").write_text(text + "\n")
     (args.out / "results.md").write_text(to_markdown(report))

@@ -9,6 +9,7 @@ in physical units (m/s, rad/s) or a discrete index.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -16,6 +17,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from dacsac_policy.policy import DEFAULT_FOV_DEG
 from dacsac_policy.preprocess import depth_to_input
 from dacsac_policy.weights import encode_weights
 
@@ -61,9 +63,11 @@ class Learner:
         n_actions: int = 3,
         max_range_m: float = 20.0,
         seed: int | None = None,
+        fov_deg: tuple[float, float] = DEFAULT_FOV_DEG,
     ) -> None:
         self.config = config
         self.max_range_m = float(max_range_m)
+        self.fov_deg = (float(fov_deg[0]), float(fov_deg[1]))  # camera (hfov, vfov), deg: in the payload
         self.seed = config.seed if seed is None else int(seed)
         torch.manual_seed(self.seed)  # network initialisation
         self.gen = torch.Generator().manual_seed(self.seed)
@@ -98,10 +102,17 @@ class Learner:
     def from_env(cls, env: Any, config: TrainConfig, seed: int | None = None) -> Learner:
         """Take action bounds and max range from a CorridorEnv-like env."""
         space = env.action_space
-        max_range = float(getattr(getattr(env, "config", None), "max_range", 20.0))
+        env_cfg = getattr(env, "config", None)
+        max_range = float(getattr(env_cfg, "max_range", 20.0))
+        fov = DEFAULT_FOV_DEG
+        if env_cfg is not None and hasattr(env_cfg, "hfov_deg"):
+            h = float(env_cfg.hfov_deg)  # square pixels: tan(vfov / 2) = tan(hfov / 2) * H / W
+            v = 2.0 * math.degrees(math.atan(math.tan(math.radians(h) / 2.0)
+                                             * env_cfg.image_height / env_cfg.image_width))
+            fov = (h, v)
         if hasattr(space, "n"):
-            return cls(config, n_actions=int(space.n), max_range_m=max_range, seed=seed)
-        return cls(config, space.low, space.high, max_range_m=max_range, seed=seed)
+            return cls(config, n_actions=int(space.n), max_range_m=max_range, seed=seed, fov_deg=fov)
+        return cls(config, space.low, space.high, max_range_m=max_range, seed=seed, fov_deg=fov)
 
     # observations ------------------------------------------------------------------------------
     def _split_obs(self, obs: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -253,6 +264,7 @@ class Learner:
             "version": self.version,
             "config": self.actor_config.to_dict(),
             "max_range_m": self.max_range_m,
+            "fov_deg": list(self.fov_deg),
         }
         return self.version, encode_weights(self.agent.actor.state_dict(), meta)
 

@@ -121,3 +121,21 @@ def test_noise_is_seeded_and_bounded():
     assert a.min() >= 0.0 and a.max() <= 20.0
     assert 0.05 < (a == 0.0).mean() < 0.15
     assert DepthNoise().apply(d, np.random.default_rng(0), 20.0) is d
+
+
+def test_clustered_holes_cover_the_requested_share():
+    noise = DepthNoise(holes=0.1, hole_size=0.3)
+    depth = np.full((1, 64, 64), 5.0, dtype=np.float32)
+    shares = []
+    for seed in range(200):
+        out = noise.apply(depth, np.random.default_rng(seed), 20.0)
+        holes = out[0] == 0.0
+        shares.append(holes.mean())
+        if holes.any():  # holes are rectangles: every hole pixel has a hole neighbour (no salt)
+            rows, cols = np.nonzero(holes)
+            assert rows.max() - rows.min() >= 4 or cols.max() - cols.min() >= 4
+    assert 0.06 < float(np.mean(shares)) <= 0.1  # overlaps make it a little less than requested
+    again = noise.apply(depth, np.random.default_rng(7), 20.0)
+    np.testing.assert_array_equal(again, noise.apply(depth, np.random.default_rng(7), 20.0))
+    with pytest.raises(ValueError, match="shares"):
+        DepthNoise(holes=1.5)

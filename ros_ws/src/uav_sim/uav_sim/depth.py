@@ -248,18 +248,52 @@ class DepthNoise:
     """Optional sensor noise for sim-to-real training (all zero = clean images).
 
     std_m + std_rel * depth: standard deviation (m) of additive Gaussian noise; the result is clipped to
-    [0, max_range]. dropout: probability that a pixel is invalid; invalid pixels read `dropout_value`
-    (0.0 by default, as many real depth cameras report missing data).
+    [0, max_range]. dropout: probability that a single pixel is invalid (salt noise). holes: expected
+    share of the image covered by clustered holes, the blobs of missing depth that stereo and
+    structured-light cameras leave on textureless surfaces and in occlusion shadows next to near
+    edges: up to ``max_holes`` axis-aligned rectangles per image, each side uniform in
+    [0.25, 1] x hole_size x the image side, switched on with the probability that gives ``holes``
+    coverage on average (overlaps make it a little less). Invalid pixels read `dropout_value`
+    (0.0 by default: REP 118 "no return", as many real depth cameras report missing data).
+    Every call draws the same number of variates, so seeded runs stay reproducible.
     """
 
     std_m: float = 0.0
     std_rel: float = 0.0
     dropout: float = 0.0
     dropout_value: float = 0.0
+    holes: float = 0.0
+    hole_size: float = 0.3
+    max_holes: int = 6
+
+    def __post_init__(self) -> None:
+        for name in ("std_m", "std_rel", "dropout", "holes"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"DepthNoise.{name} must be >= 0, got {getattr(self, name)}")
+        if self.dropout > 1 or self.holes > 1:
+            raise ValueError("DepthNoise.dropout and DepthNoise.holes are shares of the image, <= 1")
+        if not 0 < self.hole_size <= 1 or self.max_holes < 1:
+            raise ValueError("DepthNoise.hole_size must be in (0, 1] and max_holes >= 1")
 
     @property
     def enabled(self) -> bool:
-        return self.std_m > 0 or self.std_rel > 0 or self.dropout > 0
+        return self.std_m > 0 or self.std_rel > 0 or self.dropout > 0 or self.holes > 0
+
+    def hole_mask(self, shape: tuple[int, ...], rng: np.random.Generator) -> NDArray[np.bool_]:
+        """Clustered-hole mask over the last two axes of ``shape`` (True = invalid)."""
+        h, w = shape[-2], shape[-1]
+        mask = np.zeros(shape[-2:], dtype=bool)
+        u = rng.random((self.max_holes, 5))  # on/off, height, width, row, column
+        if self.holes <= 0:
+            return np.broadcast_to(mask, shape)
+        sides = (0.25 + 0.75 * u[:, 1:3]) * self.hole_size * np.array([h, w])
+        sizes = np.maximum(np.rint(sides), 1).astype(int)
+        p_on = min(1.0, self.holes * h * w / float(np.prod(sizes, axis=1).sum()))
+        for (on, _, _, r, c), (sh, sw) in zip(u, sizes, strict=True):
+            if on < p_on:
+                top, left = int(r * (h - sh + 1)), int(c * (w - sw + 1))
+                mask[top : top + sh, left : left + sw] = True
+        return np.broadcast_to(mask, shape)
 
     def apply(
         self, depth: NDArray[np.float32], rng: np.random.Generator, max_range: float
@@ -270,7 +304,7 @@ class DepthNoise:
         sigma = self.std_m + self.std_rel * depth
         noisy = depth + sigma * rng.standard_normal(depth.shape).astype(np.float32)
         noisy = np.clip(noisy, 0.0, max_range)
-        drop = rng.random(depth.shape) < self.dropout
+        drop = (rng.random(depth.shape) < self.dropout) | self.hole_mask(depth.shape, rng)
         return np.where(drop, np.float32(self.dropout_value), noisy).astype(np.float32)
 
 
