@@ -1,0 +1,40 @@
+# Fly a trained policy on a real drone: the policy node and the MAVLink bridge, on the drone's
+# companion computer next to the RealSense driver (realsense2_camera, on the host or in its own
+# container with the same network and IPC settings) and the autopilot (PX4/ArduPilot over MAVLink).
+#
+#   docker compose -f docker/compose.drone.yaml build
+#   docker compose -f docker/compose.drone.yaml up
+#
+# The policy reads the RealSense depth stream (remapped below) and odometry and publishes cmd_vel;
+# the bridge forwards it to the autopilot, which sends MAVLink to UDP port 14540 of this host.
+# Neither service restarts by itself: after a crash in flight the autopilot's failsafe takes over,
+# and restarting the policy is the operator's decision. Why `ipc: host` / `network_mode: host`:
+# docs/docker.md.
+name: dacsac-drone
+
+x-ros-node: &ros-node
+  image: dacsac:latest
+  build:
+    context: ..
+    dockerfile: docker/Dockerfile
+  network_mode: host        # DDS with the camera driver on this host; MAVLink UDP port 14540
+  ipc: host                 # Fast DDS shared memory with the camera driver (depth images)
+  init: true
+  restart: "no"
+  environment:
+    ROS_AUTOMATIC_DISCOVERY_RANGE: LOCALHOST
+    ROS_DOMAIN_ID: ${ROS_DOMAIN_ID:-0}
+
+services:
+  policy:
+    <<: *ros-node
+    command: [ros2, run, dacsac_policy, policy_node, --ros-args,
+              --params-file, ros_ws/src/dacsac_bringup/config/drone.yaml,
+              -p, "checkpoint:=models/dacsac_env12_actor.safetensors",
+              -r, "depth/image:=/camera/depth/image_rect_raw",
+              -r, "depth/camera_info:=/camera/depth/camera_info"]
+
+  mavlink_bridge:
+    <<: *ros-node
+    command: [ros2, run, dacsac_drone, mavlink_bridge, --ros-args,
+              -p, "mavlink_url:=udpin:0.0.0.0:14540"]
