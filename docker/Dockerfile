@@ -87,7 +87,7 @@ RUN . /opt/ros/jazzy/setup.bash \
     && scripts/build_workspace.sh \
     && rm -rf ros_ws/log \
     && . ros_ws/install/setup.bash \
-    && python3 -B -c "import torch, pybullet, uav_sim.sim_node, dacsac_policy.policy_node, dacsac_trainer.trainer_node, dacsac_interfaces.msg"
+    && python3 -B -c "import torch, pybullet, uav_sim.sim_node, dacsac_policy.policy_node, dacsac_trainer.trainer_node, dacsac_drone.mavlink_bridge, dacsac_interfaces.msg"
 
 # No HEALTHCHECK: one image runs the simulator, the policy, the trainer, the MAVLink bridge or a
 # shell, and a ROS liveness probe would start a DDS participant every interval. The nodes exit
