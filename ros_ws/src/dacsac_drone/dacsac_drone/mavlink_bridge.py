@@ -284,8 +284,10 @@ class MavlinkBridge(Node):
         alive = self.gate.link_alive(now)
         if alive != self._was_link_alive:
             self._was_link_alive = alive
-            log = self.get_logger().info if alive else self.get_logger().error
-            log(f"autopilot link {'up' if alive else 'lost'}")
+            if alive:  # one call site per severity: rclpy refuses to change it between calls
+                self.get_logger().info("autopilot link up")
+            else:
+                self.get_logger().error("autopilot link lost")
         if decision.fenced:
             self.counters["fence_limited"] += 1
             self.get_logger().warning(f"geofence cut the command on {','.join(decision.fenced)}",
