@@ -229,8 +229,18 @@ def test_lockstep_answers_by_stamp_swaps_weights_and_survives_bad_input(ros) -> 
     mm = (np.linspace(1000, 8000, 20)[None].repeat(15, axis=0)).astype(np.uint16)
     mm[0, :5] = 0
     assert not is_zero(client.ask(image=mm, what="the answer to a 20x15 16UC1 image"))
+    # REP 118 invalid pixels are never free space: a blind camera gets zero velocity
     nan_img = np.full((48, 64), np.nan, dtype=np.float32)
-    assert not is_zero(client.ask(image=nan_img, what="the answer to an all-NaN image"))
+    assert is_zero(client.ask(image=nan_img, what="the answer to an all-NaN image"))
+    holes = np.linspace(1.0, 8.0, 64, dtype=np.float32)[None].repeat(48, axis=0)
+    holes[:, ::2] = 0.0  # half the pixels "no return": more than max_invalid_fraction 0.4
+    assert is_zero(client.ask(image=holes, what="the answer to a half-invalid image"))
+    holes[:, ::2] = holes[:, 1::2]
+    holes[::4, :] = 0.0  # a quarter invalid: flown, holes filled from their neighbours
+    assert not is_zero(client.ask(image=holes, what="the answer to a quarter-invalid image"))
+    far = np.full((48, 64), np.inf, dtype=np.float32)  # nothing within range at all: blind too
+    assert is_zero(client.ask(image=far, what="the answer to an all-+Inf image"))
+    client.spin_until(lambda: int(diag_values(client).get("blind_frames", 0)) >= 3, 5, "3 blind frames")
 
     # emergency stop: zero until released
     client.estop_pub.publish(Bool(data=True))
@@ -360,3 +370,85 @@ def test_bad_parameters_fail_clearly(ros_env: dict[str, str], params: dict[str, 
     out = subprocess.run(args, env=ros_env, capture_output=True, text=True, timeout=60)
     assert out.returncode == 2, out.stdout + out.stderr
     assert needle in out.stdout + out.stderr
+
+
+def _camera_info(width: int, height: int, hfov_deg: float, key: int) -> Any:
+    from sensor_msgs.msg import CameraInfo
+
+    msg = CameraInfo()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(key, NS)
+    msg.header.frame_id = "camera_optical"
+    msg.width, msg.height = width, height
+    f = 0.5 * width / math.tan(math.radians(hfov_deg) / 2)
+    msg.k = [f, 0.0, width / 2, 0.0, f, height / 2, 0.0, 0.0, 1.0]
+    return msg
+
+
+def test_best_effort_driver_camera_info_and_stale_odometry(ros, tmp_path: Path) -> None:
+    """A RealSense-style driver: 16UC1 640x480, best effort (REP 2003 sensor data QoS), camera_info of
+    a 110 deg camera; the node crops to the actor's 90 x 90 deg, answers, and stops on stale odometry
+    or a camera narrower than training."""
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import CameraInfo
+
+    start, client = ros
+    ckpt = tmp_path / "actor.safetensors"
+    ckpt.write_bytes(payload(seed=4, version=7))
+    node = start({"mode": "realtime", "checkpoint": str(ckpt), "odom_timeout": 0.3, "depth_timeout": 0.5,
+                  "require_camera_info": True, "diagnostics_period": 0.2})
+    depth_pub = client.node.create_publisher(Image, "depth/image", qos_profile_sensor_data)
+    info_pub = client.node.create_publisher(CameraInfo, "depth/camera_info", qos_profile_sensor_data)
+    odom_pub = client.node.create_publisher(Odometry, "odom", qos_profile_sensor_data)
+    client.odom_pub = odom_pub  # publish_odom() now goes out best effort
+    client.publish_goal(50.0, 0.0)
+    mm = np.linspace(800, 9000, 640, dtype=np.float32)[None].repeat(480, axis=0).astype(np.uint16)
+    mm[200:260, 300:360] = 0  # a hole, as stereo cameras leave
+
+    def frame(key: int, hfov: float = 110.0, odom: bool = True) -> None:
+        info_pub.publish(_camera_info(640, 480, hfov, key))
+        if odom:
+            client.publish_odom(key)
+        msg = Image()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(key, NS)
+        msg.height, msg.width, msg.encoding, msg.step = 480, 640, "16UC1", 1280
+        msg.data = mm.tobytes()
+        depth_pub.publish(msg)
+
+    answered = None
+    deadline = time.monotonic() + 40
+    while answered is None and time.monotonic() < deadline:
+        key = time.time_ns()
+        frame(key)
+        client.spin_for(0.1)
+        answered = next((m for m in client.answers(key) if not is_zero(m)), None)
+    assert answered is not None, "a best-effort driver got no command: " + node.output()
+    client.spin_until(lambda: diag_values(client).get("camera_crop", "none") != "none", 5, "the crop")
+    f = 320 / math.tan(math.radians(55))  # 90 deg of 110: columns 320 -+ f, rows 240 -+ f (94 deg tall)
+    assert diag_values(client)["camera_crop"] == (
+        f"rows {round(240 - f)}:{round(240 + f)} cols {round(320 - f)}:{round(320 + f)}")
+    assert diag_values(client)["sensor_qos"] == "best_effort"
+
+    # odometry stops, depth keeps coming: zero velocity once odom_timeout has passed
+    frame(time.time_ns())
+    client.spin_for(0.45)
+    n = len(client.cmds)
+    for _ in range(4):
+        frame(time.time_ns(), odom=False)
+        client.spin_for(0.05)
+    client.spin_for(0.2)
+    late = client.cmds[n:]
+    assert late and all(is_zero(m) for m in late), "commands kept coming without odometry"
+    client.spin_until(lambda: int(diag_values(client).get("stale_odom", 0)) > 0, 5, "stale odometry count")
+
+    # a camera narrower than training (70 deg) is refused: zero velocity and an ERROR diagnostic
+    info_pub.publish(_camera_info(640, 480, 70.0, time.time_ns()))
+    client.spin_until(lambda: "narrower" in diag_values(client).get("camera_error", ""), 5, "camera error")
+    keys = []
+    for _ in range(5):  # best effort may drop one large frame: look at those that were answered
+        keys.append(time.time_ns())
+        frame(keys[-1], hfov=70.0)
+        client.spin_for(0.1)
+    got = [m for k in keys for m in client.answers(k)]
+    assert got and all(is_zero(m) for m in got), "the narrow camera was flown"
+    assert int(diag_values(client)["fov_refused"]) >= 1
+    assert node.alive(), node.output()

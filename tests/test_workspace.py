@@ -109,7 +109,7 @@ def test_colcon_build_from_clean(tmp_path: Path) -> None:
                          ("dacsac_trainer", "trainer_node"), ("dacsac_trainer", "dacsac"),
                          ("dacsac_drone", "mavlink_bridge")):
         assert (install / package / "lib" / package / exe).is_file(), f"{package}/{exe} not installed"
-    for launch in ("train.launch.py", "fly.launch.py"):
+    for launch in ("train.launch.py", "fly.launch.py", "fly_drone.launch.py"):
         assert (install / "dacsac_bringup" / "share" / "dacsac_bringup" / "launch" / launch).is_file()
     generated = list((install / "dacsac_interfaces").rglob("_step_info.py"))
     assert generated, "StepInfo Python bindings were not generated"

@@ -14,4 +14,5 @@
 /**/policy_node:
   ros__parameters:
     mode: lockstep
+    sensor_qos: reliable      # lockstep simulation: a lost observation would cost a republish
     deterministic: true

@@ -12,6 +12,13 @@
     max_speed: 2.0               # |linear.x| limit, m/s
     max_yaw_rate: 1.0471975511965976  # |angular.z| limit, rad/s (60 deg/s)
     depth_timeout: 0.5           # realtime: zero velocity when the newest depth is older than this, s
+    odom_timeout: 0.5            # realtime: zero velocity when no odometry arrived for this long, s
+    sensor_qos: best_effort      # depth, camera_info, odom subscriptions: best_effort (matches every publisher) | reliable
+    invalid_depth: fill          # REP 118 invalid pixels: fill (from valid neighbours) | near | far (unsafe)
+    max_invalid_fraction: 0.4    # more invalid pixels than this: blind frame, zero velocity
+    use_camera_info: true        # crop images to the trained field of view with depth/camera_info
+    require_camera_info: false   # zero velocity until camera_info matching the image arrived
+    fov_tolerance_deg: 2.0       # a camera may be this much narrower (deg per side) than training
     watchdog_period: 0.1         # realtime: stale-depth watchdog period, s
     discrete_forward_speed: 1.0  # discrete actors: forward speed of each action, m/s
     discrete_yaw_rate: 1.0471975511965976  # discrete actors: yaw rate of turn left / right, rad/s

@@ -1,8 +1,10 @@
 """ROS 2 policy node: depth image (+ odometry and goal) -> body-frame velocity command.
 
-Topics (relative names, docs/architecture.md):
-  sub  depth/image      sensor_msgs/Image 32FC1 (m) or 16UC1 (mm), any size    reliable, depth 10
-  sub  odom             nav_msgs/Odometry (pose in odom)                        reliable, depth 10
+Topics (relative names, docs/architecture.md; "sensor" QoS = the `sensor_qos` parameter: best effort
+by default, which matches reliable and best-effort publishers alike, KEEP_LAST 5, volatile):
+  sub  depth/image      sensor_msgs/Image 32FC1 (m) or 16UC1 (mm), any size    sensor
+  sub  depth/camera_info sensor_msgs/CameraInfo: crop to the trained field of view  sensor
+  sub  odom             nav_msgs/Odometry (pose in odom)                        sensor
   sub  goal             geometry_msgs/PoseStamped in odom                       reliable, transient local
   sub  policy/weights   dacsac_interfaces/PolicyWeights (safetensors/v1)        reliable, transient local
   sub  emergency_stop   std_msgs/Bool (true = stop)                             reliable, transient local
@@ -17,11 +19,22 @@ Modes:
   realtime  each depth image is answered at once with the newest odometry; an image whose stamp is
             older than `depth_timeout` (node clock, so set use_sim_time with a simulator) is answered
             with zero velocity, and a watchdog publishes zero velocity while no depth has arrived for
-            `depth_timeout` (steady clock).
+            `depth_timeout` or no odometry for `odom_timeout` (steady clock). An answer needs
+            odometry received within `odom_timeout`.
+
+Depth images (dacsac_policy.preprocess, docs/real_drone.md): REP 118 invalid pixels (NaN, 0, -Inf)
+are read by the `invalid_depth` rule (default fill from valid neighbours, never free space); a frame
+with more than `max_invalid_fraction` invalid pixels, or none within range, is "blind" and gets zero
+velocity with a diagnostic. With `depth/camera_info` the image is cropped to the field of view the
+actor was trained for; a narrower camera is refused (zero velocity, ERROR diagnostic).
+QoS deadline / liveliness are not requested: a subscriber that asks for them no longer matches the
+many drivers that offer neither (the default), so staleness is checked with clocks instead.
 
 Zero velocity (never a network output) is published when: no weights are loaded, the emergency stop
-is engaged, the image cannot be decoded (wrong step or size, unknown encoding, empty data), the heading
-state is unavailable, or the network output is not finite. Every such event is logged, throttled.
+is engaged, the image cannot be decoded (wrong step or size, unknown encoding, empty data), the frame
+is blind, the camera is narrower than training (or camera_info is required and missing), odometry is
+stale (realtime), the heading state is unavailable, or the network output is not finite. Every such
+event is logged, throttled.
 
 Weights come from `checkpoint` at start-up and/or `policy/weights`; a payload is decoded and validated
 (format, config, shapes, dtypes, finite values, newer version) by dacsac_policy.policy / weights before
@@ -56,15 +69,25 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.logging import get_logger
 from rclpy.node import Node
-from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
-from sensor_msgs.msg import Image
+from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
+from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Bool
 
 from dacsac_policy.policy import DEFAULT_MAX_RANGE_M, Policy
-from dacsac_policy.preprocess import ImageError, decode_depth_image, heading_state
+from dacsac_policy.preprocess import (
+    INVALID_RULES,
+    FovCrop,
+    FovError,
+    ImageError,
+    decode_depth_image,
+    depth_quality,
+    fov_crop,
+    heading_state,
+)
 from dacsac_policy.weights import WEIGHTS_FORMAT, WeightsError
 
 MODES = ("lockstep", "realtime")
+SENSOR_QOS = ("best_effort", "reliable")
 PENDING_LIMIT = 32  # unpaired depth images / odometry messages kept in lockstep mode
 NS = 1_000_000_000
 
@@ -74,6 +97,18 @@ def _reliable(depth: int, latched: bool = False) -> QoSProfile:
         depth=depth,
         reliability=QoSReliabilityPolicy.RELIABLE,
         durability=QoSDurabilityPolicy.TRANSIENT_LOCAL if latched else QoSDurabilityPolicy.VOLATILE,
+    )
+
+
+def _sensor_qos(reliability: str) -> QoSProfile:
+    """Subscription QoS for sensor streams: KEEP_LAST 5, volatile; best effort (REP 2003 sensor data,
+    matches reliable and best-effort publishers) or reliable (only reliable publishers)."""
+    return QoSProfile(
+        history=QoSHistoryPolicy.KEEP_LAST,
+        depth=5,
+        reliability=(QoSReliabilityPolicy.RELIABLE if reliability == "reliable"
+                     else QoSReliabilityPolicy.BEST_EFFORT),
+        durability=QoSDurabilityPolicy.VOLATILE,
     )
 
 
@@ -104,6 +139,19 @@ PARAMETERS: dict[str, tuple[Any, str, dict[str, Any], bool]] = {
                      {"floating_point_range": _float_range(0.0, 10.0)}, False),
     "depth_timeout": (0.5, "realtime: zero velocity when the newest depth is older than this (s)",
                       {"floating_point_range": _float_range(0.01, 60.0)}, False),
+    "odom_timeout": (0.5, "realtime: zero velocity when no odometry arrived for this long (s, steady clock)",
+                     {"floating_point_range": _float_range(0.01, 60.0)}, False),
+    "sensor_qos": ("best_effort", "reliability of the depth, camera_info and odom subscriptions: "
+                   "best_effort (matches every publisher) or reliable (only reliable publishers)", {}, True),
+    "invalid_depth": ("fill", "REP 118 invalid pixels (NaN, 0, -Inf): fill (from valid neighbours), "
+                      "near (obstacle at the lens) or far (free space: unsafe)", {}, False),
+    "max_invalid_fraction": (0.4, "a frame with a larger share of invalid pixels is blind: zero velocity",
+                             {"floating_point_range": _float_range(0.0, 1.0)}, False),
+    "use_camera_info": (True, "crop images to the trained field of view using depth/camera_info", {}, True),
+    "require_camera_info": (False, "zero velocity until a depth/camera_info matching the image arrived",
+                            {}, False),
+    "fov_tolerance_deg": (2.0, "how much narrower (deg, per side) than training a camera may be",
+                          {"floating_point_range": _float_range(0.0, 45.0)}, False),
     "watchdog_period": (0.1, "realtime: how often the stale-depth watchdog runs (s)",
                         {"floating_point_range": _float_range(0.01, 10.0)}, True),
     "discrete_forward_speed": (1.0, "discrete policies: forward speed of every action (m/s)",
@@ -126,6 +174,10 @@ def validate_parameters(values: dict[str, Any]) -> str | None:
     """Cross-field checks the descriptors cannot express; returns an error text or None."""
     if "mode" in values and values["mode"] not in MODES:
         return f"mode must be one of {MODES}, got {values['mode']!r}"
+    if "sensor_qos" in values and values["sensor_qos"] not in SENSOR_QOS:
+        return f"sensor_qos must be one of {SENSOR_QOS}, got {values['sensor_qos']!r}"
+    if "invalid_depth" in values and values["invalid_depth"] not in INVALID_RULES:
+        return f"invalid_depth must be one of {INVALID_RULES}, got {values['invalid_depth']!r}"
     return None
 
 
@@ -153,6 +205,7 @@ class PolicyNode(Node):
                 self.policy = Policy.from_checkpoint(self.p["checkpoint"], seed=self._seed)
             except WeightsError as exc:
                 raise ValueError(f"parameter checkpoint: {exc}") from exc
+            self.policy.invalid_depth = str(self.p["invalid_depth"])
             self.get_logger().info(f"loaded {self.p['checkpoint']} (weight version {self.policy.version})")
 
         self._lockstep = self.p["mode"] == "lockstep"
@@ -163,17 +216,25 @@ class PolicyNode(Node):
         self._awaiting_goal: tuple[Any, np.ndarray, Odometry] | None = None
         self._estop = False
         self._last_depth_steady: float | None = None
+        self._last_odom_steady: float | None = None
+        self._camera_info: tuple[int, int, float, float, float, float] | None = None  # w, h, fx, fy, cx, cy
+        self._crop: FovCrop | None = None
+        self._fov_error = ""
+        self._last_quality = (math.nan, math.nan)  # invalid share, in-range share of the newest frame
         self._last_depth_stamp_ns: int | None = None
         self._latencies: list[float] = []
         self._answers: OrderedDict[int, tuple[float, float]] = OrderedDict()  # stamp -> network answer
-        self.stats = {"answered": 0, "zero": 0, "bad_images": 0, "weights_accepted": 0, "weights_rejected": 0}
+        self.stats = {"answered": 0, "zero": 0, "bad_images": 0, "blind_frames": 0, "stale_odom": 0,
+                      "fov_refused": 0, "weights_accepted": 0, "weights_rejected": 0}
         self._last_error = ""
 
         msg_type = TwistStamped if self.p["cmd_vel_stamped"] else Twist
         self.cmd_pub = self.create_publisher(msg_type, "cmd_vel", _reliable(10))
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(Image, "depth/image", self._on_depth, _reliable(10))
-        self.create_subscription(Odometry, "odom", self._on_odom, _reliable(10))
+        sensor = _sensor_qos(str(self.p["sensor_qos"]))
+        self.create_subscription(Image, "depth/image", self._on_depth, sensor)
+        self.create_subscription(CameraInfo, "depth/camera_info", self._on_camera_info, sensor)
+        self.create_subscription(Odometry, "odom", self._on_odom, sensor)
         self.create_subscription(PoseStamped, "goal", self._on_goal, _reliable(1, latched=True))
         latched = _reliable(1, latched=True)
         self.create_subscription(PolicyWeights, "policy/weights", self._on_weights, latched)
@@ -199,6 +260,9 @@ class PolicyNode(Node):
         if error:
             return SetParametersResult(successful=False, reason=error)
         self.p = values
+        if self.policy is not None:
+            self.policy.invalid_depth = str(values["invalid_depth"])
+        self._refresh_crop()
         return SetParametersResult(successful=True)
 
     # helpers ----------------------------------------------------------------------------------
@@ -261,8 +325,11 @@ class PolicyNode(Node):
                 raise WeightsError(f"format {msg.format!r} is not {WEIGHTS_FORMAT!r}")
             payload = bytes(msg.payload)
             if self.policy is None:
-                self.policy = Policy.from_weights(payload, seed=self._seed)
-                version = self.policy.version
+                policy = Policy.from_weights(payload, seed=self._seed)
+                policy.invalid_depth = str(self.p["invalid_depth"])
+                self.policy = policy
+                version = policy.version
+                self._refresh_crop()
             else:
                 version = self.policy.load_weights(payload)
         except Exception as exc:  # WeightsError, or anything a corrupt payload provokes
@@ -276,8 +343,62 @@ class PolicyNode(Node):
                        f"its payload {version}; using the payload's")
         self.get_logger().info(f"weights swapped in: version {version}")
 
+    def _on_camera_info(self, msg: CameraInfo) -> None:
+        k = msg.k
+        info = (int(msg.width), int(msg.height), float(k[0]), float(k[4]), float(k[2]), float(k[5]))
+        if info != self._camera_info:
+            self._camera_info = info
+            self._refresh_crop()
+
+    def _refresh_crop(self) -> None:
+        """Recompute the crop to the trained field of view from the newest camera_info."""
+        self._crop, self._fov_error = None, ""
+        if self._camera_info is None or not self.p["use_camera_info"] or self.policy is None:
+            return
+        w, h, fx, fy, cx, cy = self._camera_info
+        hfov, vfov = self.policy.fov_deg
+        try:
+            self._crop = fov_crop(w, h, fx, fy, cx, cy, hfov, vfov, float(self.p["fov_tolerance_deg"]))
+        except FovError as exc:
+            self._fov_error = str(exc)
+            self.get_logger().error(f"depth/camera_info refused: {exc}; zero velocity")
+            return
+        self.get_logger().info(
+            f"camera {w}x{h}, {self._crop.camera_hfov_deg:.1f} x {self._crop.camera_vfov_deg:.1f} deg: "
+            f"rows {self._crop.rows.start}:{self._crop.rows.stop}, cols {self._crop.cols.start}:"
+            f"{self._crop.cols.stop} span the trained {hfov:.1f} x {vfov:.1f} deg")
+
+    def _fit_to_camera(self, depth: np.ndarray, stamp: Any) -> np.ndarray | None:
+        """Crop to the trained field of view; None (zero velocity sent) when the camera is refused,
+        camera_info is required but missing, or the frame is blind."""
+        if self._fov_error:
+            self.stats["fov_refused"] += 1
+            self._warn("fov", f"camera refused ({self._fov_error}); zero velocity", error=True)
+            self._publish_zero(stamp)
+            return None
+        info = self._camera_info
+        same_size = info is not None and (info[0], info[1]) == (depth.shape[1], depth.shape[0])
+        if same_size and self._crop is not None:
+            depth = self._crop.apply(depth)
+        elif self.p["require_camera_info"]:
+            why = "no depth/camera_info yet" if info is None else (
+                f"camera_info is {info[0]}x{info[1]} but the image {depth.shape[1]}x{depth.shape[0]}")
+            self._warn("camera_info", f"{why} (require_camera_info); zero velocity")
+            self._publish_zero(stamp)
+            return None
+        quality = depth_quality(depth, self._max_range())
+        self._last_quality = (quality.invalid, quality.in_range)
+        reason = quality.blind_reason(float(self.p["max_invalid_fraction"]))
+        if reason is not None:
+            self.stats["blind_frames"] += 1
+            self._warn("blind", f"depth frame is blind: {reason}; zero velocity")
+            self._publish_zero(stamp)
+            return None
+        return depth
+
     def _on_odom(self, msg: Odometry) -> None:
         self._odom = msg
+        self._last_odom_steady = time.monotonic()
         if not self._lockstep:
             return
         key = _stamp_ns(msg.header.stamp)
@@ -301,6 +422,9 @@ class PolicyNode(Node):
             self._warn("image", f"bad depth image ({exc}); zero velocity")
             self._publish_zero(stamp)
             return
+        depth = self._fit_to_camera(depth, stamp)
+        if depth is None:
+            return
         if self._lockstep:
             key = _stamp_ns(stamp)
             odom = self._pending_odom.pop(key, None)
@@ -317,7 +441,17 @@ class PolicyNode(Node):
                        f"{self.p['depth_timeout']} s); zero velocity")
             self._publish_zero(stamp)
             return
+        if self._odom_stale():
+            self.stats["stale_odom"] += 1
+            self._warn("stale_odom", f"no odometry for more than odom_timeout {self.p['odom_timeout']} s; "
+                       "zero velocity")
+            self._publish_zero(stamp)
+            return
         self._answer(stamp, depth, self._odom)
+
+    def _odom_stale(self) -> bool:
+        last = self._last_odom_steady
+        return last is None or time.monotonic() - last > float(self.p["odom_timeout"])
 
     def _watchdog(self) -> None:
         timeout = float(self.p["depth_timeout"])
@@ -329,6 +463,10 @@ class PolicyNode(Node):
                 (now.nanoseconds - (self._last_depth_stamp_ns or 0)) / NS > timeout)
         if stale:
             self._warn("watchdog", f"no depth image for more than depth_timeout {timeout} s; zero velocity")
+            self._publish_zero(now.to_msg())
+        elif self._odom_stale():
+            self._warn("watchdog_odom", f"no odometry for more than odom_timeout {self.p['odom_timeout']} s; "
+                       "zero velocity")
             self._publish_zero(now.to_msg())
 
     # acting -----------------------------------------------------------------------------------
@@ -399,7 +537,10 @@ class PolicyNode(Node):
         status = DiagnosticStatus()
         status.name = f"{self.get_name()}: policy"
         status.hardware_id = self.get_fully_qualified_name()
-        if self._estop:
+        if self._fov_error:
+            status.level = DiagnosticStatus.ERROR
+            status.message = "camera narrower than training: zero velocity"
+        elif self._estop:
             status.level, status.message = DiagnosticStatus.WARN, "emergency stop engaged"
         elif self.policy is None:
             status.level, status.message = DiagnosticStatus.WARN, "no weights: publishing zero velocity"
@@ -413,6 +554,14 @@ class PolicyNode(Node):
             "mode": str(self.p["mode"]),
             "deterministic": str(bool(self.p["deterministic"])).lower(),
             "emergency_stop": str(self._estop).lower(),
+            "sensor_qos": str(self.p["sensor_qos"]),
+            "invalid_depth": str(self.p["invalid_depth"]),
+            "invalid_fraction": f"{self._last_quality[0]:.3f}",
+            "in_range_fraction": f"{self._last_quality[1]:.3f}",
+            "camera_crop": "none" if self._crop is None else (
+                f"rows {self._crop.rows.start}:{self._crop.rows.stop} "
+                f"cols {self._crop.cols.start}:{self._crop.cols.stop}"),
+            "camera_error": self._fov_error,
             "last_error": self._last_error,
             **{k: str(v) for k, v in self.stats.items()},
         }

@@ -7,7 +7,8 @@
 /dacsac_stack:
   ros__parameters:
     world: env1
-    episodes: 150             # budget: ~17 min on a busy 2-core CPU, >= 95 % on Env1 (docs/ros.md)
+    episodes: 150             # budget: 12-18 min on a 2-core CPU; Env1 success after it varied from run
+                              # to run (0.00 to 1.00 over 50 rounds in the runs in docs/ros.md)
     num_sims: 1
     out_dir: runs/make-train
     seed: 0
@@ -27,6 +28,7 @@
 /**/policy_node:
   ros__parameters:
     mode: lockstep
+    sensor_qos: reliable      # lockstep simulation: a lost observation would cost a republish
     deterministic: false      # training: sample actions (exploration); flight uses the mean
 
 /**/trainer_node:

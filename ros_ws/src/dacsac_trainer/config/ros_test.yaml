@@ -22,6 +22,7 @@
 /**/policy_node:
   ros__parameters:
     mode: lockstep
+    sensor_qos: reliable      # lockstep simulation: a lost observation would cost a republish
     deterministic: false
 
 /**/trainer_node:

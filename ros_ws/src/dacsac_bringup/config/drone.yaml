@@ -1,0 +1,41 @@
+# Flight profile for a real drone: a depth camera driver + an autopilot (PX4 / ArduPilot over MAVLink).
+# docs/real_drone.md walks through it. A parameter file cannot remap topics: give the camera driver's
+# names with -r (or use fly_drone.launch.py, which remaps a RealSense-style driver), e.g.
+#   ros2 run dacsac_policy policy_node --ros-args --params-file ros_ws/src/dacsac_bringup/config/drone.yaml \
+#     -p checkpoint:=models/dacsac_env12_actor.safetensors \
+#     -r depth/image:=/camera/depth/image_rect_raw -r depth/camera_info:=/camera/depth/camera_info
+# Without remaps the node keeps its relative names: depth/image, depth/camera_info, odom, goal, cmd_vel.
+/**/policy_node:
+  ros__parameters:
+    mode: realtime             # answer each image at once with the newest odometry (a real camera and
+                               # odometry never share stamps, so lockstep pairing would never answer)
+    deterministic: true        # the mean action: flight, never exploration
+    sensor_qos: best_effort    # matches best-effort drivers (REP 2003, PX4 uXRCE-DDS) and reliable ones
+    max_speed: 1.0             # m/s: a first flight flies slower than the 2 m/s the actor may ask for
+    max_yaw_rate: 0.7853981633974483   # rad/s (45 deg/s)
+    depth_timeout: 0.3         # s: zero velocity when the newest image is older (and while none comes)
+    odom_timeout: 0.3          # s: zero velocity when odometry stopped
+    watchdog_period: 0.05      # s: how often the stale-stream watchdog looks
+    invalid_depth: fill        # REP 118 invalid pixels are filled from valid neighbours, never free space
+    max_invalid_fraction: 0.4  # more invalid pixels than this: blind frame, zero velocity
+    use_camera_info: true      # crop to the field of view the actor was trained for
+    require_camera_info: true  # fly only once the camera's intrinsics are known
+    fov_tolerance_deg: 2.0     # a camera narrower than training by more than this is refused
+    max_range_m: 0.0           # 0 = the actor's own (20 m for the shipped actor)
+    torch_threads: 1
+
+/**/mavlink_bridge:
+  ros__parameters:
+    mavlink_url: udpin:0.0.0.0:14540   # PX4 SITL / companion link; serial: /dev/ttyACM0 with baud
+    setpoint_rate: 20.0                # Hz, PX4 offboard needs > 2 Hz
+    cmd_timeout: 0.5                   # s without cmd_vel -> zero velocity (hover)
+    max_horizontal_speed: 1.0
+    max_yaw_rate: 0.7853981633974483
+    # geofence in the autopilot's local frame (ENU, metres from where it was armed): set it to your
+    # corridor before the first flight
+    fence_x_min: -1.0
+    fence_x_max: 55.0
+    fence_y_min: -5.0
+    fence_y_max: 5.0
+    altitude_min: 0.5
+    altitude_max: 3.0

@@ -1,0 +1,60 @@
+"""Fly a trained policy on a real drone (apt / Docker ROS 2 Jazzy with `ros2 launch`).
+
+    ros2 launch dacsac_bringup fly_drone.launch.py checkpoint:=models/dacsac_env12_actor.safetensors
+    ros2 launch dacsac_bringup fly_drone.launch.py checkpoint:=... camera:=/camera/depth bridge:=false
+
+Starts policy_node with config/drone.yaml (realtime, deterministic, best-effort sensor QoS, speed
+limits, depth/odometry timeouts), its depth topics remapped to a RealSense-style driver
+(`<camera>/image_rect_raw` 16UC1, `<camera>/camera_info`), and, unless `bridge:=false`, the
+dacsac_drone mavlink_bridge, which starts in hold: nothing moves until its `enable` service is called
+(docs/real_drone.md). The camera driver and the autopilot are yours to start.
+"""
+
+from __future__ import annotations
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+
+def _nodes(context, *_args, **_kwargs):
+    params_file = LaunchConfiguration("params_file").perform(context) or os.path.join(
+        get_package_share_directory("dacsac_bringup"), "config", "drone.yaml")
+    checkpoint = os.path.abspath(LaunchConfiguration("checkpoint").perform(context))
+    camera = LaunchConfiguration("camera").perform(context).rstrip("/")
+    ns = LaunchConfiguration("namespace").perform(context)
+    nodes = [
+        Node(package="dacsac_policy", executable="policy_node", name="policy_node", namespace=ns,
+             output="screen", parameters=[params_file, {"checkpoint": checkpoint}],
+             remappings=[("depth/image", f"{camera}/image_rect_raw"),
+                         ("depth/camera_info", f"{camera}/camera_info")]),
+    ]
+    if LaunchConfiguration("bridge").perform(context).lower() in ("true", "1", "yes"):
+        url = LaunchConfiguration("mavlink_url").perform(context)
+        bridge_params: list = [params_file]
+        if url:
+            bridge_params.append({"mavlink_url": url})
+        nodes.append(Node(package="dacsac_drone", executable="mavlink_bridge", name="mavlink_bridge",
+                          namespace=ns, output="screen", parameters=bridge_params))
+    return nodes
+
+
+def generate_launch_description() -> LaunchDescription:
+    return LaunchDescription([
+        DeclareLaunchArgument("checkpoint", description="trainer checkpoint (.pt) or actor .safetensors"),
+        DeclareLaunchArgument("params_file", default_value="", description="default: config/drone.yaml"),
+        DeclareLaunchArgument("camera", default_value="/camera/depth",
+                              description="namespace of the depth driver's image_rect_raw and camera_info"),
+        DeclareLaunchArgument("bridge", default_value="true", description="start the MAVLink bridge"),
+        DeclareLaunchArgument("mavlink_url", default_value="", description="override drone.yaml's URL"),
+        DeclareLaunchArgument("namespace", default_value="", description="namespace of the nodes"),
+        DeclareLaunchArgument("discovery",
+                              default_value=os.environ.get("DACSAC_DISCOVERY_RANGE", "LOCALHOST"),
+                              description="ROS_AUTOMATIC_DISCOVERY_RANGE: LOCALHOST (default) or SUBNET"),
+        SetEnvironmentVariable("ROS_AUTOMATIC_DISCOVERY_RANGE", LaunchConfiguration("discovery")),
+        OpaqueFunction(function=_nodes),
+    ])
