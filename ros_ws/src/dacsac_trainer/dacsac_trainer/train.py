@@ -10,11 +10,10 @@ and ``random`` (a freshly generated solvable world per episode); --order sets th
 from __future__ import annotations
 
 import argparse
-import csv
 import json
-import math
+import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,13 +24,11 @@ import torch
 from dacsac_trainer.checkpoint import load_learner, save_checkpoint
 from dacsac_trainer.config import BASELINES, TrainConfig, load_config
 from dacsac_trainer.learner import Learner
+from dacsac_trainer.runlog import CSV_FIELDS, RunLog, plot_rewards, smooth
 from dacsac_trainer.transition import Transition
 
-CSV_FIELDS = [
-    "episode", "world", "steps", "reward", "outcome", "success", "n_updates", "version",
-    "alpha", "critic_loss", "q_mean", "update_s", "wall_s",
-]  # fmt: skip
-
+__all__ = ["CSV_FIELDS", "EpisodeResult", "WorldCycle", "evaluate_learner", "main", "make_env",
+           "periodic_evaluation", "plot_rewards", "run_episode", "smooth"]
 
 @dataclass
 class EpisodeResult:
@@ -91,6 +88,34 @@ def evaluate_learner(
     }
 
 
+def periodic_evaluation(
+    learner: Learner,
+    env: Any,
+    number: int,
+    best_success: float,
+    out_dir: Path,
+    seed: int,
+    options: dict[str, Any] | None = None,
+) -> dict[str, Any] | None:
+    """The evaluation config ``eval`` asks for after episode ``number``, else None.
+
+    Every ``eval.every_episodes`` episodes: ``eval.episodes`` deterministic rounds from ``seed``; with
+    ``eval.keep_best`` a success rate above ``best_success`` saves the actor as ``out_dir/best.pt``
+    (``"best": True`` in the result). Returns success_rate, mean_reward, episode and seconds."""
+    e = learner.config.eval
+    if not (e.every_episodes and e.episodes and number % e.every_episodes == 0):
+        return None
+    t0 = time.perf_counter()
+    ev: dict[str, Any] = evaluate_learner(learner, env, e.episodes, seed=seed, options=options)
+    ev["episode"] = number
+    if e.keep_best and ev["success_rate"] > best_success:
+        save_checkpoint(learner, Path(out_dir) / "best.pt", include_buffers=False,
+                        extra={"episode": number, **ev})
+        ev["best"] = True
+    ev["seconds"] = round(time.perf_counter() - t0, 2)
+    return ev
+
+
 class WorldCycle:
     """Per-episode world choice from a spec like ``env1``, ``env1,env2`` or ``env1,random``."""
 
@@ -113,39 +138,6 @@ class WorldCycle:
     def first(self) -> tuple[str | Any, str | None]:
         _, opts = self.options(0)
         return opts["world"], opts["obstacle_order"]
-
-
-def smooth(values: Sequence[float], window: int) -> np.ndarray:
-    """Trailing moving average (the first points average what exists so far)."""
-    v = np.asarray(values, dtype=float)
-    if len(v) == 0:
-        return v
-    c = np.cumsum(np.insert(v, 0, 0.0))
-    idx = np.arange(1, len(v) + 1)
-    lo = np.maximum(0, idx - window)
-    return (c[idx] - c[lo]) / (idx - lo)
-
-
-def plot_rewards(rewards: Sequence[float], path: str | Path, title: str = "", window: int = 20) -> Path:
-    """PNG of per-episode cumulative reward (faint) and its moving average (bold)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(7, 4), dpi=110)
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot(1, 1, 1)
-    x = np.arange(1, len(rewards) + 1)
-    ax.plot(x, rewards, color="tab:blue", alpha=0.25, lw=0.8, label="episode reward")
-    ax.plot(x, smooth(rewards, window), color="tab:blue", lw=2.0, label=f"moving average ({window})")
-    ax.set_xlabel("training round (episode)")
-    ax.set_ylabel("cumulative reward")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(loc="lower right", fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path)
-    return path
 
 
 def make_env(cfg: TrainConfig, world: Any, order: str | None, seed: int) -> Any:
@@ -182,7 +174,7 @@ def main(args: argparse.Namespace) -> int:
     torch.set_num_threads(max(1, args.threads))
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
-    extra: dict[str, Any] = {}
+    extra: dict[str, Any] | None = None
     if args.resume:
         learner, extra = load_learner(args.resume)
         cfg = learner.config
@@ -195,22 +187,12 @@ def main(args: argparse.Namespace) -> int:
     env = make_env(cfg, world0, order0, cfg.seed)
     if not args.resume:
         learner = Learner.from_env(env, cfg)
-    (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
-    writer = None
-    if not args.no_tensorboard:
-        from torch.utils.tensorboard import SummaryWriter
-
-        writer = SummaryWriter(str(out / "tb"))
-    start = int(extra.get("episode", 0))
-    best = float(extra.get("best_success", -1.0))
-    rewards: list[float] = list(extra.get("rewards", []))
-    successes: list[bool] = list(extra.get("successes", []))
-    csv_path = out / "progress.csv"
-    new_csv = not csv_path.exists() or start == 0
-    fh = csv_path.open("w" if new_csv else "a", newline="")
-    rows = csv.DictWriter(fh, fieldnames=CSV_FIELDS)
-    if new_csv:
-        rows.writeheader()
+    log = RunLog(out, tensorboard=not args.no_tensorboard)
+    if log.tb_error:
+        print(f"dacsac train: no TensorBoard logs: {log.tb_error}", file=sys.stderr)
+    log.write_json("config.json", cfg.to_dict())
+    start = log.start(extra)
+    best = float((extra or {}).get("best_success", -1.0))
     from tqdm import tqdm
 
     bar = tqdm(range(start, args.episodes), initial=start, total=args.episodes, disable=args.quiet, unit="ep")
@@ -222,57 +204,24 @@ def main(args: argparse.Namespace) -> int:
         for t in res.transitions:
             learner.add_transition(t)
         stats = learner.end_episode(res.success)
-        rewards.append(res.reward)
-        successes.append(res.success)
-        loss = stats.losses
-        row = {
-            "episode": ep + 1, "world": name, "steps": len(res.transitions), "reward": round(res.reward, 4),
-            "outcome": res.outcome, "success": int(res.success), "n_updates": stats.n_updates,
-            "version": stats.version, "alpha": round(loss.get("alpha", math.nan), 6),
-            "critic_loss": round(loss.get("critic_loss", math.nan), 6),
-            "q_mean": round(loss.get("q_mean", math.nan), 4),
-            "update_s": round(stats.seconds, 4), "wall_s": round(time.perf_counter() - t0, 4),
-        }  # fmt: skip
-        rows.writerow(row)
-        recent = successes[-50:]
-        if writer is not None:
-            writer.add_scalar("episode/reward", res.reward, ep + 1)
-            writer.add_scalar("episode/success_rate_50", float(np.mean(recent)), ep + 1)
-            writer.add_scalar("episode/steps", len(res.transitions), ep + 1)
-            for k, v in loss.items():
-                writer.add_scalar(f"update/{k}", v, ep + 1)
-        bar.set_postfix(succ=f"{np.mean(recent):.2f}", rew=f"{res.reward:.1f}", ver=stats.version)
-        e = cfg.eval
-        if e.every_episodes and e.episodes and (ep + 1) % e.every_episodes == 0:
-            ev = evaluate_learner(
-                learner, env, e.episodes, seed=10_000_000 + ep * 1000, options=worlds.options(0)[1]
-            )
-            if writer is not None:
-                writer.add_scalar("eval/success_rate", ev["success_rate"], ep + 1)
-                writer.add_scalar("eval/mean_reward", ev["mean_reward"], ep + 1)
-            if e.keep_best and ev["success_rate"] > best:
+        log.log_episode(episode=ep + 1, world=name, steps=len(res.transitions), reward=res.reward,
+                        outcome=res.outcome, success=res.success, n_updates=stats.n_updates,
+                        version=stats.version, losses=stats.losses, update_s=stats.seconds,
+                        wall_s=time.perf_counter() - t0)
+        bar.set_postfix(succ=f"{log.success_rate(50):.2f}", rew=f"{res.reward:.1f}", ver=stats.version)
+        ev = periodic_evaluation(learner, env, ep + 1, best, out, seed=10_000_000 + ep * 1000,
+                                 options=worlds.options(0)[1])
+        if ev is not None:
+            log.log_evaluation(ep + 1, ev["success_rate"], ev["mean_reward"])
+            if ev.get("best"):
                 best = ev["success_rate"]
-                save_checkpoint(
-                    learner, out / "best.pt", include_buffers=False, extra={"episode": ep + 1, **ev}
-                )
         if (ep + 1) % max(1, args.checkpoint_every) == 0 or ep + 1 == args.episodes:
-            fh.flush()
-            state = {"episode": ep + 1, "best_success": best, "rewards": rewards, "successes": successes}
+            state = {"episode": ep + 1, "best_success": best, **log.history()}
             save_checkpoint(learner, out / "last.pt", include_buffers=not args.no_buffers, extra=state)
-    fh.close()
-    if writer is not None:
-        writer.close()
-    plot_rewards(rewards, out / "reward_curve.png", title=f"{cfg.algo} on {args.world}")
-    summary = {
-        "episodes": len(rewards),
-        "success_rate_last_50": float(np.mean(successes[-50:])) if successes else 0.0,
-        "mean_reward_last_50": float(np.mean(rewards[-50:])) if rewards else 0.0,
-        "best_eval_success": best,
-        "total_updates": learner.total_updates,
-        "total_steps": learner.total_steps,
-        "version": learner.version,
-        "wall_s": time.perf_counter() - t_run,
-    }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    log.close()
+    log.plot(f"{cfg.algo} on {args.world}")
+    summary = log.write_summary(best_eval_success=best, total_updates=learner.total_updates,
+                                total_steps=learner.total_steps, version=learner.version,
+                                wall_s=time.perf_counter() - t_run)
     print(json.dumps(summary, indent=2))
     return 0

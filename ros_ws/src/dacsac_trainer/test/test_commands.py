@@ -3,7 +3,9 @@
 import argparse
 import csv
 import json
+import math
 
+import numpy as np
 import pytest
 import yaml
 from dacsac_trainer import bench_learner, evaluate, train
@@ -29,7 +31,6 @@ def small_yaml(tmp_path):
 
 
 def test_train_then_eval_write_their_outputs(tmp_path, small_yaml):
-    pytest.importorskip("uav_sim.env")
     out = tmp_path / "run"
     args = _parse(
         train, ["--world", "env1", "--episodes", "4", "--config", str(small_yaml), "--out", str(out)]
@@ -51,14 +52,48 @@ def test_train_then_eval_write_their_outputs(tmp_path, small_yaml):
     assert "success rate" in (ev_out / "results.md").read_text()
 
 
-def test_fly_counts_outcomes_on_any_env():
+class _Pilot:
+    """A hand-written policy with Policy's ``act``: steer onto the goal bearing, or fly straight on."""
+
+    def __init__(self, steer: bool) -> None:
+        self.steer = steer
+
+    def act(self, depth, state, deterministic=True):
+        err = math.atan2(float(state[1]), float(state[0])) if self.steer else 0.0
+        return np.array([2.0, np.clip(err / 0.5, -1.05, 1.05)], np.float32)
+
+
+def test_fly_counts_known_outcomes():
+    """ToyCorridor starts 40-80 degrees off the corridor axis: flying straight always hits a wall,
+    steering onto the goal bearing always arrives."""
+    steer = evaluate.fly(_Pilot(steer=True), ToyCorridor(), 5, seed=0)
+    assert steer["success_rate"] == 1.0 and steer["successes"] == 5
+    assert steer["outcomes"]["arrived"] == 5 and sum(steer["outcomes"].values()) == 5
+    straight = evaluate.fly(_Pilot(steer=False), ToyCorridor(), 5, seed=0)
+    assert straight["success_rate"] == 0.0 and straight["outcomes"]["collision"] == 5
+    assert straight["mean_reward"] < 0 < steer["mean_reward"]
+
+
+def test_fly_matches_an_independent_rollout_of_the_actor():
+    """evaluate.fly of a learner's actor = the same seeded episodes flown by hand with Policy.act."""
     learner = Learner.from_env(ToyCorridor(), TrainConfig().with_overrides(small_overrides()))
     from dacsac_policy.policy import Policy
 
     policy = Policy.from_weights(learner.actor_weights()[1])
-    res = evaluate.fly(policy, ToyCorridor(), 5, seed=0)
-    assert res["rounds"] == 5 and sum(res["outcomes"].values()) == 5
-    assert 0.0 <= res["success_rate"] <= 1.0
+    res = evaluate.fly(policy, ToyCorridor(), 4, seed=11)
+    env, outcomes, rewards = ToyCorridor(), [], []
+    for i in range(4):
+        obs, _ = env.reset(seed=11 + i)
+        total, done = 0.0, False
+        while not done:
+            obs, reward, terminated, truncated, info = env.step(
+                policy.act(obs["depth"], obs["state"], deterministic=True))
+            total, done = total + reward, terminated or truncated
+        outcomes.append(info["outcome"])
+        rewards.append(total)
+    assert res["_outcomes"] == outcomes
+    assert res["success_rate"] == outcomes.count("arrived") / 4
+    assert res["mean_reward"] == pytest.approx(float(np.mean(rewards)))
 
 
 def test_missing_checkpoint_is_an_error_exit(tmp_path, capsys):
