@@ -17,13 +17,14 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("train", "dacsac_trainer.train", "train DAC-SAC in-process (no ROS) on one or more worlds"),
     ("eval", "dacsac_trainer.evaluate", "fly a checkpoint deterministically and report success rates"),
     ("info", "dacsac_trainer.info", "show versions, paths and the ROS discovery setting"),
-    ("ros-train", "dacsac_trainer.stack", "train over the ROS 2 nodes (sim, policy, trainer processes)"),
+    ("ros-train", "dacsac_trainer.launcher", "train over the ROS 2 nodes (sim, policy, trainer processes)"),
 ]
 
 BENCH_COMMANDS: list[tuple[str, str, str]] = [
     ("learner", "dacsac_trainer.bench_learner", "SAC updates/s and actor inference latency p50/p99"),
     ("sim", "uav_sim.bench", "depth frames/s of both backends and env steps/s, single and batched"),
     ("ros", "dacsac_trainer.bench_ros", "ROS 2 loop (sim, policy, trainer processes) vs in-process steps/s"),
+    ("drone", "dacsac_trainer.bench_drone", "flight profile vs a best-effort 640x480 camera: latency"),
 ]
 
 
