@@ -12,7 +12,8 @@ from pathlib import Path
 
 import pytest
 import yaml
-from dacsac_trainer import stack
+from dacsac_trainer import launcher
+from dacsac_trainer.launcher import config, progress, supervise
 
 # A child that ignores SIGINT and SIGTERM according to its arguments and spawns a grandchild.
 STUBBORN = textwrap.dedent(
@@ -50,12 +51,12 @@ def _alive(pid: int) -> bool:
 
 
 def test_supervisor_escalates_and_leaves_no_orphans(tmp_path: Path, monkeypatch) -> None:
-    sup = stack.Supervisor(tmp_path, dict(os.environ))
+    sup = supervise.Supervisor(tmp_path, dict(os.environ))
     script = tmp_path / "stubborn.py"
     script.write_text(STUBBORN)
     children = []
     for mode in ("graceful", "ignore_int", "ignore_all"):
-        spec = stack.ProcessSpec(mode, "none", "none", stop_grace_s=1.0)
+        spec = config.ProcessSpec(mode, "none", "none", stop_grace_s=1.0)
         monkeypatch.setattr(spec, "argv", lambda _exe=None, m=mode: [sys.executable, str(script), m])
         children.append(sup.start(spec))
     deadline = time.monotonic() + 30
@@ -78,10 +79,10 @@ def test_supervisor_escalates_and_leaves_no_orphans(tmp_path: Path, monkeypatch)
 
 
 def test_second_interrupt_cuts_the_grace_periods(tmp_path: Path, monkeypatch) -> None:
-    sup = stack.Supervisor(tmp_path, dict(os.environ))
+    sup = supervise.Supervisor(tmp_path, dict(os.environ))
     script = tmp_path / "stubborn.py"
     script.write_text(STUBBORN)
-    spec = stack.ProcessSpec("stubborn", "none", "none", stop_grace_s=60.0)
+    spec = config.ProcessSpec("stubborn", "none", "none", stop_grace_s=60.0)
     monkeypatch.setattr(spec, "argv", lambda _exe=None: [sys.executable, str(script), "ignore_all"])
     child = sup.start(spec)
     _wait_for(lambda: any(x.startswith("pids") for x in child.tail), 30, "the child to start")
@@ -94,13 +95,13 @@ def test_second_interrupt_cuts_the_grace_periods(tmp_path: Path, monkeypatch) ->
 def test_child_environment_forces_localhost_unless_opted_in(monkeypatch) -> None:
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
     monkeypatch.delenv("DACSAC_DISCOVERY_RANGE", raising=False)
-    assert stack.child_environment()["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-    assert stack.child_environment("subnet")["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+    assert supervise.child_environment()["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert supervise.child_environment("subnet")["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
     monkeypatch.setenv("DACSAC_DISCOVERY_RANGE", "SUBNET")
-    assert stack.child_environment()["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+    assert supervise.child_environment()["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
     with pytest.raises(ValueError):
-        stack.discovery_range("everywhere")
-    assert stack.child_environment(domain_id=17)["ROS_DOMAIN_ID"] == "17"
+        config.discovery_range("everywhere")
+    assert supervise.child_environment(domain_id=17)["ROS_DOMAIN_ID"] == "17"
 
 
 def test_specs_namespaces_and_parameters(tmp_path: Path) -> None:
@@ -110,11 +111,11 @@ def test_specs_namespaces_and_parameters(tmp_path: Path) -> None:
         "/**/trainer_node": {"ros__parameters": {"updates_per_step": 0.5}},
     }))
     parser = __import__("argparse").ArgumentParser()
-    stack.add_arguments(parser)
-    opts = stack.options_from_args(parser.parse_args(["--config", str(cfg), "--num-sims", "2",
+    launcher.add_arguments(parser)
+    opts = config.options_from_args(parser.parse_args(["--config", str(cfg), "--num-sims", "2",
                                                       "--out", str(tmp_path / "o")]))
     assert (opts.world, opts.episodes, opts.num_sims, opts.discovery) == ("env2", 7, 2, "LOCALHOST")
-    specs = stack.build_specs(opts)
+    specs = config.build_specs(opts)
     assert [s.name for s in specs] == ["sim0", "policy0", "sim1", "policy1", "trainer"]
     argv = specs[2].argv(Path("/bin/sim_node"))
     assert argv[:4] == ["/bin/sim_node", "--ros-args", "-r", "__ns:=/sim1"]
@@ -125,21 +126,20 @@ def test_specs_namespaces_and_parameters(tmp_path: Path) -> None:
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump({"/dacsac_stack": {"ros__parameters": {"wrold": "env1"}}}))
     with pytest.raises(ValueError, match="wrold"):
-        stack.options_from_args(parser.parse_args(["--config", str(bad)]))
+        config.options_from_args(parser.parse_args(["--config", str(bad)]))
 
 
 def test_progress_lines_parse() -> None:
     line = '[INFO] [trainer_node]: DACSAC_PROGRESS {"episode": 3, "success_rate": 0.5}'
-    assert stack.parse_progress(line) == {"episode": 3, "success_rate": 0.5}
-    assert stack.parse_progress("DACSAC_PROGRESS {broken") is None
-    assert stack.parse_progress("nothing here") is None
+    assert progress.parse_progress(line) == {"episode": 3, "success_rate": 0.5}
+    assert progress.parse_progress("DACSAC_PROGRESS {broken") is None
+    assert progress.parse_progress("nothing here") is None
 
 
 def test_ros_train_help_runs() -> None:
     code = "import sys; from dacsac_trainer.cli import main; sys.exit(main(['ros-train', '--help']))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
-    if "invalid choice" in out.stderr:
-        pytest.skip("ros-train is not registered in cli.py yet")
+    assert "invalid choice" not in out.stderr, "ros-train is not registered in cli.py"
     assert out.returncode == 0, out.stderr
     assert "--num-sims" in out.stdout
 
@@ -249,12 +249,12 @@ def test_shipped_stack_yamls_and_launch_files(repo_root: Path, tmp_path: Path) -
     import py_compile
 
     parser = argparse.ArgumentParser()
-    stack.add_arguments(parser)
+    launcher.add_arguments(parser)
     cfg = repo_root / "ros_ws/src/dacsac_trainer/config/make_train.yaml"
-    opts = stack.options_from_args(parser.parse_args(["--config", str(cfg)]))
+    opts = config.options_from_args(parser.parse_args(["--config", str(cfg)]))
     assert opts.world == "env1" and opts.num_sims == 1 and opts.eval_rounds >= 50
     assert str(opts.out_dir) == "runs/make-train"  # where `make eval` looks for checkpoint.pt
-    assert [s.name for s in stack.build_specs(opts)] == ["sim0", "policy0", "trainer"]
+    assert [s.name for s in config.build_specs(opts)] == ["sim0", "policy0", "trainer"]
     for name in ("train.launch.py", "fly.launch.py"):
         py_compile.compile(str(repo_root / "ros_ws/src/dacsac_bringup/launch" / name),
                            cfile=str(tmp_path / (name + "c")), doraise=True)

@@ -246,7 +246,7 @@ def test_trainer_node_trains_over_three_processes_and_survives_bad_input(
     repo_root: Path, tmp_path: Path, ros_env: dict[str, str]
 ) -> None:
     """sim_node + policy_node + trainer_node as processes: 4 short episodes while a probe injects junk."""
-    from dacsac_trainer import stack
+    from dacsac_trainer.launcher import config, supervise
 
     out = tmp_path / "run"
     out.mkdir()
@@ -256,11 +256,11 @@ def test_trainer_node_trains_over_three_processes_and_survives_bad_input(
     probe = subprocess.Popen([sys.executable, "-c", PROBE, str(probe_out), "1e9"], env=ros_env, text=True,
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
     try:
-        opts = stack.StackOptions(config_path=cfg, world="env1", episodes=4, num_sims=1, out_dir=out,
-                                  train_config=str(learner_yaml), report=False, progress=False,
-                                  domain_id=int(ros_env["ROS_DOMAIN_ID"]), discovery="LOCALHOST")
+        opts = config.StackOptions(config_path=cfg, world="env1", episodes=4, num_sims=1, out_dir=out,
+                                   train_config=str(learner_yaml), report=False, progress=False,
+                                   domain_id=int(ros_env["ROS_DOMAIN_ID"]), discovery="LOCALHOST")
         opts.trainer_parameters = {"wait_for_policy_s": 30.0}
-        result = stack.run_stack(opts)
+        result = supervise.run_stack(opts)
     finally:
         os.killpg(probe.pid, signal.SIGINT)
         probe_log = probe.communicate(timeout=30)[0]

@@ -27,7 +27,8 @@ from typing import Any
 
 import yaml
 
-from dacsac_trainer import stack
+from dacsac_trainer.launcher.config import StackOptions, discovery_range
+from dacsac_trainer.launcher.supervise import run_stack
 
 
 def _learner_yaml(config_path: str | None, learn: bool, max_steps: int, image: int, path: Path) -> Path:
@@ -99,11 +100,10 @@ def run_ros(learner_yaml: Path, world: str, episodes: int, seed: int, max_steps:
     out.mkdir(parents=True, exist_ok=True)
     cfg_path = out / "bench_stack.yaml"
     cfg_path.write_text(yaml.safe_dump(params, sort_keys=False))
-    opts = stack.StackOptions(config_path=cfg_path, world=world, episodes=episodes, num_sims=num_sims,
-                              out_dir=out, seed=seed, train_config=str(learner_yaml), eval_rounds=0,
-                              report=False, progress=False, domain_id=domain_id,
-                              discovery=stack.discovery_range(None))
-    result = stack.run_stack(opts)
+    opts = StackOptions(config_path=cfg_path, world=world, episodes=episodes, num_sims=num_sims,
+                        out_dir=out, seed=seed, train_config=str(learner_yaml), eval_rounds=0,
+                        report=False, progress=False, domain_id=domain_id, discovery=discovery_range(None))
+    result = run_stack(opts)
     rows = list(csv.DictReader((out / "episodes.csv").open())) if (out / "episodes.csv").exists() else []
     if result.returncode != 0 or len(rows) < episodes:
         raise RuntimeError(f"ROS loop failed: {result.reason}; {len(rows)} of {episodes} episodes; logs in "
