@@ -11,11 +11,15 @@ import signal
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import pytest
+import rclpy
+import rclpy.task
 import yaml
 from dacsac_trainer.assembler import StepRecord, TransitionAssembler
+from node_procs import REPO_ROOT, NodeProcess, Participant, node_command
 
 
 def _episode_messages(episode_id: int, steps: int, t0: int, outcome: str = "collision"):
@@ -354,3 +358,69 @@ def _check_checkpoint_evaluates(checkpoint: Path, tmp_path: Path) -> None:
     report = json.loads((tmp_path / "eval" / "results.json").read_text())
     assert report["weights_version"] == learner.version
     assert report["results"][0]["blocks"][0]["rounds"] == 2
+
+
+# --------------------------------------------------------------------------- parameters and resets
+
+
+def _trainer_args(tmp_path: Path, **params) -> dict:
+    learner_yaml = REPO_ROOT / "ros_ws/src/dacsac_trainer/config/ros_test_learner.yaml"
+    return {"config": str(learner_yaml), "checkpoint_dir": str(tmp_path / "out"), "evaluate": False,
+            "plot": False, "tensorboard": False, **params}
+
+
+@pytest.mark.parametrize(("params", "needle"), [
+    ({"reset_retries": -1}, "reset_retries"),  # outside its descriptor's range
+    ({"episodes": 0}, "episodes"),
+    ({"namespaces": "[sim0, /sim0]"}, "namespaces has duplicates"),  # a cross-check
+    ({"world": "atlantis"}, "atlantis"),
+])
+def test_bad_parameters_fail_clearly(ros_env: dict[str, str], tmp_path: Path, params: dict,
+                                    needle: str) -> None:
+    args = [*node_command("dacsac_trainer", "trainer_node"), "--ros-args"]
+    args += [a for k, v in _trainer_args(tmp_path, **params).items()
+             for a in ("-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}")]
+    out = subprocess.run(args, env=ros_env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert needle in out.stdout + out.stderr and "invalid parameter" in out.stdout + out.stderr
+    assert not (tmp_path / "out").exists()  # refused before it wrote anything
+
+
+@pytest.mark.ros
+def test_a_simulator_that_never_answers_reset_is_given_up(ros_env: dict[str, str], tmp_path: Path) -> None:
+    """reset_timeout 0.5 s, reset_retries 2: three calls, then the session stops and, no simulator being
+    left, the trainer saves its checkpoint and exits 1 instead of waiting forever. (The fake service takes
+    the first request and never answers; rclpy takes no further request of a service while a callback
+    of it is pending, so the retries show in the trainer's log and counters.)"""
+    from dacsac_interfaces.srv import Reset
+
+    fake = Participant(int(ros_env["ROS_DOMAIN_ID"]), "fake_sim", "/stuck")
+    calls: list[float] = []
+    never = rclpy.task.Future()
+
+    async def swallow(request, response):  # takes the request and never answers it
+        calls.append(time.monotonic())
+        await never
+        return response
+
+    fake.node.create_service(Reset, "reset", swallow)
+    params = _trainer_args(tmp_path, namespaces="[stuck]", wait_for_policy_s=0.0, reset_timeout=0.5,
+                           reset_retries=2, episodes=3, warn_period_s=0.0)
+    trainer = NodeProcess(node_command("dacsac_trainer", "trainer_node"),
+                          REPO_ROOT / "ros_ws/src/dacsac_trainer/config/ros_test.yaml", params, ros_env,
+                          tmp_path / "trainer.log", "/")
+    try:
+        fake.spin_until(lambda: not trainer.alive(), 120, "the trainer to give up")
+        log = trainer.output()
+        assert trainer.proc.returncode == 1, log
+    finally:
+        trainer.stop()
+        fake.close()
+    assert len(calls) == 1, (calls, log)
+    retries = re.findall(r"\[stuck\] no answer within 0.5 s; retrying \(attempt (\d) of 3\)", log)
+    assert retries == ["2", "3"], log
+    assert "[stuck] giving up on this simulator: reset failed 3 time(s)" in log
+    assert "no simulator left" in log
+    summary = json.loads((tmp_path / "out" / "trainer_summary.json").read_text())
+    assert summary["episodes"] == 0 and summary["counters"]["reset_failures"] == 3
+    assert "no answer within 0.5 s" in summary["failed_simulators"]["stuck"]

@@ -12,56 +12,67 @@ For each simulator namespace in ``namespaces`` (``""`` = this node's own namespa
   cli  <ns>/reset           dacsac_interfaces/Reset
   sub  /diagnostics         (reads the policy nodes' weight_version before the first reset)
 
-Pairing (``dacsac_trainer.assembler``): observation s_t = preprocessed depth + heading state (odom and
-goal) at stamp t, action a_t = cmd_vel stamped t, reward and done from step_info(t+1), joined by stamp
-and step id, never by arrival order. The running episode is held apart; when it ends it goes to the
-``Learner`` (success or failure pool), which runs delayed learning in a worker thread (the DDS loop keeps
-spinning; the simulator waits for ``reset``). Then this namespace's policy gets the new weights (its
-version rises) and the trainer calls ``reset``. Each simulator has its own policy node, so a policy's
-weights change only between its own episodes.
+This node is the ROS adapter of three ROS-free modules: every simulator is a
+``dacsac_trainer.session.SimSession`` (pairing through ``dacsac_trainer.assembler``: observation s_t =
+preprocessed depth + heading state at stamp t, action a_t = cmd_vel stamped t, reward and done from
+step_info(t+1), joined by stamp and step id, never by arrival order; only episodes this node started with
+``reset`` are learned; malformed input is counted, logged (throttled) and dropped); finished episodes go
+to the ``Learner``, which runs delayed learning in a worker thread (the DDS loop keeps spinning; the
+simulator waits for ``reset``); the run files are ``dacsac_trainer.runlog.RunLog``'s, the same as
+``dacsac train`` writes (progress.csv, tb/, summary.json, reward_curve.png, config.json), plus
+episodes.csv and trainer_summary.json. After an episode this namespace's policy gets the new weights
+(its version rises) and the trainer calls ``reset``; each simulator has its own policy node, so a
+policy's weights change only between its own episodes.
 
-Only episodes this node started with ``reset`` are learned; anything else (an episode the simulator ran
-before the trainer came up, malformed images, non-finite commands, step_info of unknown episodes) is
-logged (throttled), counted and dropped. Checkpoints: every ``checkpoint_every`` episodes and on
-SIGINT/SIGTERM or at the end of the budget (``checkpoint_dir``/checkpoint.pt, the format of
-``dacsac train``); ``resume`` continues from it. Every ``eval.every_episodes`` (learner config) a
-deterministic in-process evaluation keeps the best actor in best.pt. Logs as ``dacsac train`` writes
-them (progress.csv, tb/, reward_curve.png, config.json) plus episodes.csv and trainer_summary.json.
-Progress goes to stdout as ``DACSAC_PROGRESS {json}`` lines, which ``dacsac ros-train`` shows.
+A reset without an answer within ``reset_timeout`` s, or a refused one, is retried up to
+``reset_retries`` times; then that simulator's session stops (an error is logged), and when no simulator
+is left the node saves its checkpoint and exits with code 1. Checkpoints: every ``checkpoint_every``
+episodes and on SIGINT/SIGTERM or at the end of the budget (``checkpoint_dir``/checkpoint.pt, the format
+of ``dacsac train``); ``resume`` continues from it. Every ``eval.every_episodes`` (learner config) a
+deterministic in-process evaluation keeps the best actor in best.pt. Progress goes to stdout as
+``DACSAC_PROGRESS {json}`` lines, which ``dacsac ros-train`` shows. A bad parameter (out of its
+descriptor's range, or failing the cross-checks of ``validate_parameters``) is a fatal error: exit code 2.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
-import csv
 import json
 import math
+import re
 import signal
 import sys
 import threading
 import time
 import traceback
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import rclpy
 from dacsac_interfaces.msg import PolicyWeights, StepInfo
 from dacsac_interfaces.srv import Reset
-from dacsac_policy.preprocess import ImageError, decode_depth_image, heading_state
 from dacsac_policy.weights import WEIGHTS_FORMAT
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image
 
-from dacsac_trainer.assembler import FinishedEpisode, StepRecord, TransitionAssembler
+from dacsac_trainer.assembler import FinishedEpisode, StepRecord
+from dacsac_trainer.runlog import RunLog
+from dacsac_trainer.session import FAILED, IDLE, RESETTING, STARTING, SessionSettings, SimSession
 
 PROGRESS_PREFIX = "DACSAC_PROGRESS "
 NS = 1_000_000_000
@@ -73,34 +84,87 @@ OUTCOME_NAMES = {
     StepInfo.OUTCOME_MAX_STEPS: "max_steps",
 }
 CHECKPOINT_NAME = "checkpoint.pt"
+EPISODES_CSV = "episodes.csv"
+EPISODE_FIELDS = ["episode", "ns", "episode_id", "steps", "outcome", "success", "reward", "distance_to_goal",
+                  "complete", "updates", "update_s", "version", "transitions", "wall_s", "episode_s"]
+NAMESPACE_RE = re.compile(r"^([A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*)?$")
 
-PARAMETERS: dict[str, tuple[Any, str]] = {
-    "config": ("", "learner config YAML (dacsac_trainer TrainConfig); empty = config/default.yaml"),
-    "episodes": (100, "episode budget: stop after this many learned episodes in total (resumed ones count)"),
-    "checkpoint_dir": ("runs/ros-train", "folder for checkpoint.pt, episodes.csv, reward_curve.png"),
-    "checkpoint_every": (25, "save a checkpoint every K learned episodes (0 = only at the end)"),
-    "resume": (False, "continue from checkpoint_dir/checkpoint.pt if it exists"),
-    "save_buffers": (True, "include the replay pools in checkpoints (needed for an exact resume)"),
-    "namespaces": ([""], "simulator namespaces, e.g. [sim0, sim1]; \"\" = this node's namespace"),
-    "seed": (0, "learner seed (network init, sampling)"),
-    "world": ("", "world requested in every reset (empty = the simulator's own)"),
-    "obstacle_order": ("", "obstacle order requested in every reset (empty = the simulator's own)"),
-    "reset_seed": (-1, "seed sent with the first reset of each simulator (< 0 = the simulator's stream)"),
-    "max_range_m": (0.0, "depth no-return value (m); 0 = the learner config's env.max_range or 20"),
-    "torch_threads": (0, "torch threads for learning (0 = torch's default)"),
+
+def _float_range(lo: float, hi: float) -> dict[str, Any]:
+    return {"floating_point_range": [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]}
+
+
+def _int_range(lo: int, hi: int) -> dict[str, Any]:
+    return {"integer_range": [IntegerRange(from_value=lo, to_value=hi, step=1)]}
+
+
+# name: (default, description, descriptor extras, read_only). Read-only: fixed when the run starts (the
+# learner, the output folder, the subscriptions and the evaluation env are built from them).
+PARAMETERS: dict[str, tuple[Any, str, dict[str, Any], bool]] = {
+    "config": ("", "learner config YAML (dacsac_trainer TrainConfig); empty = config/default.yaml", {}, True),
+    "episodes": (100, "episode budget: stop after this many learned episodes in total (resumed ones count)",
+                 _int_range(1, 10**9), True),
+    "checkpoint_dir": ("runs/ros-train", "folder for checkpoint.pt, best.pt, the logs and plots", {}, True),
+    "checkpoint_every": (25, "save a checkpoint every K learned episodes (0 = only at the end)",
+                         _int_range(0, 10**9), False),
+    "resume": (False, "continue from checkpoint_dir/checkpoint.pt if it exists", {}, True),
+    "save_buffers": (True, "include the replay pools in checkpoints (needed for an exact resume)", {}, False),
+    "namespaces": ([""], "simulator namespaces, e.g. [sim0, sim1]; \"\" = this node's namespace", {}, True),
+    "seed": (0, "learner seed (network init, sampling)", _int_range(0, 2**62), True),
+    "world": ("", "world requested in every reset and evaluated (empty = the simulator's own; env1 for "
+              "the evaluation)", {}, True),
+    "obstacle_order": ("", "obstacle order requested in every reset (empty = the simulator's own)", {}, True),
+    "reset_seed": (-1, "seed sent with the first reset of each simulator (< 0 = the simulator's stream)",
+                   _int_range(-1, 2**62), True),
+    "max_range_m": (0.0, "depth no-return value (m); 0 = the learner config's env.max_range or 20",
+                    _float_range(0.0, 1000.0), True),
+    "torch_threads": (0, "torch threads for learning (0 = torch's default)", _int_range(0, 256), True),
     "queue_depth": (1000, "reader queue of every subscription (the trainer is not in the lockstep loop, so "
-                    "it may lag behind it; a short keep-last queue would drop pieces)"),
+                    "it may lag behind it; a short keep-last queue would drop pieces)",
+                    _int_range(1, 100_000), True),
     "wait_for_policy_s": (20.0, "before the first reset, wait this long for each policy node to report "
-                          "loaded weights on /diagnostics (0 = do not wait)"),
-    "episode_flush_s": (5.0, "finish an episode without its missing pieces this long after its last step"),
-    "reset_timeout_s": (10.0, "retry a reset call that got no answer within this time"),
-    "success_window": (20, "episodes in the moving success rate and mean reward"),
-    "warn_period_s": (5.0, "seconds between repeats of one warning"),
-    "plot": (True, "draw reward_curve.png at checkpoints and at the end"),
+                          "loaded weights on /diagnostics (0 = do not wait)", _float_range(0.0, 3600.0),
+                          True),
+    "episode_flush_s": (5.0, "finish an episode without its missing pieces this long after its last step (s)",
+                        _float_range(0.01, 3600.0), False),
+    "reset_timeout": (10.0, "a reset call without an answer after this long is a failed attempt (s)",
+                      _float_range(0.01, 3600.0), False),
+    "reset_retries": (3, "failed reset attempts in a row (timed out or refused) retried after the first; "
+                      "then that simulator's session stops", _int_range(0, 1000), False),
+    "success_window": (20, "episodes in the moving success rate and mean reward", _int_range(1, 100_000),
+                       False),
+    "warn_period_s": (5.0, "seconds between repeats of one warning", _float_range(0.0, 3600.0), False),
+    "plot": (True, "draw reward_curve.png at checkpoints and at the end", {}, False),
     "evaluate": (True, "periodic deterministic evaluation in this process (learner config eval: every "
-                 "N episodes, best.pt); the simulators wait meanwhile"),
-    "tensorboard": (True, "write TensorBoard scalars to checkpoint_dir/tb (as dacsac train does)"),
+                 "N episodes, best.pt); the simulators wait meanwhile", {}, False),
+    "tensorboard": (True, "write TensorBoard scalars to checkpoint_dir/tb (as dacsac train does)", {}, True),
 }
+
+
+def validate_parameters(values: dict[str, Any]) -> str | None:
+    """Checks the descriptors cannot express; returns an error text naming the parameter, or None."""
+    namespaces = [str(n).strip("/") for n in values["namespaces"]] or [""]
+    if len(set(namespaces)) != len(namespaces):
+        return f"parameter namespaces has duplicates: {namespaces}"
+    bad = [n for n in namespaces if not NAMESPACE_RE.match(n)]
+    if bad:
+        return f"parameter namespaces: {bad} are not valid ROS namespaces"
+    config = str(values["config"])
+    if config and not Path(config).expanduser().is_file():
+        return f"parameter config: {config} is not a file"
+    if values["world"] or values["obstacle_order"]:
+        from uav_sim.world import WorldError, load_world
+
+        try:
+            load_world(str(values["world"]) or "env1", str(values["obstacle_order"]) or None)
+        except (WorldError, OSError) as exc:
+            return f"parameter world / obstacle_order: {exc}"
+    return None
+
+
+def _value_of(param: Any) -> Any:
+    """A parameter's value in its declared type (an integer given for a float parameter becomes float)."""
+    return float(param.value) if isinstance(PARAMETERS[param.name][0], float) else param.value
 
 
 def _qos(depth: int, latched: bool = False) -> QoSProfile:
@@ -130,29 +194,22 @@ def step_record(msg: StepInfo) -> StepRecord:
 
 @dataclass
 class SimLink:
-    """Everything the trainer keeps about one simulator (one namespace)."""
+    """The ROS side of one simulator: its session, weights publisher, reset client and pending call."""
 
-    ns: str
-    assembler: TransitionAssembler
+    session: SimSession
     weights_pub: Any = None
     reset_client: Any = None
-    goal: tuple[float, float] | None = None
-    state: str = "starting"  # starting -> resetting -> running -> learning -> resetting ... -> idle
     reset_future: Any = None
-    reset_sent: float = 0.0
-    owned: set[int] = field(default_factory=set)
-    held: list[FinishedEpisode] = field(default_factory=list)  # finished while a reset answer is pending
-    end_seen: float | None = None
     policy_version: int | None = None
     pushed_version: int | None = None
-    first_reset: bool = True
-    counted: bool = False
-    size_checked: bool = False  # the episode this reset starts is already counted in episodes_started
-    episode_started: float = 0.0
+
+    @property
+    def ns(self) -> str:
+        return self.session.ns
 
     @property
     def label(self) -> str:
-        return self.ns or "(own namespace)"
+        return self.session.label
 
 
 class TrainerNode(Node):
@@ -160,62 +217,56 @@ class TrainerNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("trainer_node", **kwargs)
-        for name, (default, _text) in PARAMETERS.items():
-            self.declare_parameter(name, default)
+        for name, (default, text, extra, read_only) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=read_only,
+                                                                      **extra))
         self.p: dict[str, Any] = {name: self.get_parameter(name).value for name in PARAMETERS}
+        error = validate_parameters(self.p)
+        if error:
+            raise ValueError(error)
         self._last_warn: dict[str, float] = {}
         self.out_dir = Path(str(self.p["checkpoint_dir"])).expanduser().resolve()
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.checkpoint_path = self.out_dir / CHECKPOINT_NAME
         self.stopping = False
         self.finished = False
+        self.exit_code = 0
 
         # The learner is created and used only on the worker thread (torch state is not shared).
         self._worker = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="learner")
         self._jobs: deque[tuple[SimLink, FinishedEpisode]] = deque()
         self._job: concurrent.futures.Future | None = None
         self._job_link: SimLink | None = None
+        self._job_episode: FinishedEpisode | None = None
         self.learner: Any = None
-        init = self._worker.submit(self._init_learner).result()
-        self.version, payload, self.episodes_done, self.transitions, self.max_range_m = init
-        self._payload = payload
-        self._action_low = np.asarray(self.learner.actor_config.action_low, dtype=np.float32)
-        self._action_high = np.asarray(self.learner.actor_config.action_high, dtype=np.float32)
+        self.version, self._payload, self.episodes_done, self.transitions, extra = \
+            self._worker.submit(self._init_learner).result()
         if self.learner.discrete:
             raise ValueError("trainer_node learns continuous actions only (config action_mode: continuous)")
-        self._job_episode: FinishedEpisode | None = None
         self._eval_env: Any = None
-        extra = getattr(self, "_resumed_extra", {}) or {}
         self.best_success = float(extra.get("best_success", -1.0))
         self.evaluations: list[dict[str, Any]] = list(extra.get("evaluations", []))
-        self._expected_size = self._env_image_size()
-        self.episodes_started = self.episodes_done
         self.budget = int(self.p["episodes"])
-        self.history: list[dict[str, Any]] = self._load_history()
-        self._tb = None
-        if self.p["tensorboard"]:
-            try:
-                from torch.utils.tensorboard import SummaryWriter
-
-                self._tb = SummaryWriter(str(self.out_dir / "tb"))
-            except Exception as exc:  # tensorboard missing: the CSV logs remain
-                self.get_logger().warning(f"no TensorBoard logs: {exc}")
-        (self.out_dir / "config.json").write_text(json.dumps(self.learner.config.to_dict(), indent=2) + "\n")
-        self.recent = deque((h["success"] for h in self.history[-int(self.p["success_window"]):]),
-                            maxlen=int(self.p["success_window"]))
-        self.recent_reward = deque((h["reward"] for h in self.history[-int(self.p["success_window"]):]),
-                                   maxlen=int(self.p["success_window"]))
-        self.counters = {"bad_images": 0, "bad_commands": 0, "bad_odom": 0, "bad_goals": 0,
-                         "rejected_step_info": 0, "foreign_episodes": 0, "flushed_episodes": 0,
-                         "reset_failures": 0, "updates": 0}
+        self.runlog = RunLog(self.out_dir, tensorboard=bool(self.p["tensorboard"]), csv_logs=[EPISODES_CSV])
+        if self.runlog.tb_error:
+            self.get_logger().warning(f"no TensorBoard logs: {self.runlog.tb_error}")
+        self.runlog.start({**extra, "episode": self.episodes_done} if self.p["resume"] else None)
+        self.runlog.write_json("config.json", self.learner.config.to_dict())
+        self.episode_log: list[dict[str, Any]] = []  # this process's episodes, for trainer_summary.json
+        self.updates = 0
         self.started = time.monotonic()
 
-        namespaces = [str(n).strip("/") for n in self.p["namespaces"]] or [""]
-        if len(set(namespaces)) != len(namespaces):
-            raise ValueError(f"parameter namespaces has duplicates: {namespaces}")
+        self.settings = SessionSettings(max_range_m=float(self.learner.max_range_m))
+        self._apply_settings()
+        expected = self._env_image_size()
+        low = self.learner.actor_config.action_low
+        high = self.learner.actor_config.action_high
         self.links: list[SimLink] = []
-        for ns in namespaces:
-            self.links.append(self._make_link(ns))
+        for ns in [str(n).strip("/") for n in self.p["namespaces"]] or [""]:
+            session = SimSession(ns, low, high, self.settings, expected_size=expected, warn=self._warn,
+                                 note=self.get_logger().info)
+            self.links.append(self._make_link(session))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
         # Episode ends, finished updates and reset answers wake the loop at once (the timer is a fallback
         # for time-outs): every wait at an episode boundary is simulator time lost.
@@ -228,8 +279,8 @@ class TrainerNode(Node):
         self._emit_progress(None, None)
 
     # ----------------------------------------------------------------------------------- setup
-    def _init_learner(self) -> tuple[int, bytes, int, int, float]:
-        """(worker thread) Build or resume the learner; returns its version, weights and counters."""
+    def _init_learner(self) -> tuple[int, bytes, int, int, dict[str, Any]]:
+        """(worker thread) Build or resume the learner; returns its version, weights, counters, extra."""
         import torch
 
         from dacsac_trainer.checkpoint import load_learner
@@ -249,15 +300,12 @@ class TrainerNode(Node):
             low, high = _action_bounds(cfg)
             self.learner = Learner(cfg, low, high, max_range_m=max_range, seed=int(self.p["seed"]))
         version, payload = self.learner.actor_weights()
-        self._resumed_extra = extra
         episodes = int(extra.get("episode", extra.get("episodes", self.learner.episodes)))
-        return (version, payload, episodes, int(extra.get("transitions", self.learner.total_steps)),
-                float(self.learner.max_range_m))
+        return version, payload, episodes, int(extra.get("transitions", self.learner.total_steps)), extra
 
-    def _make_link(self, ns: str) -> SimLink:
-        link = SimLink(ns, TransitionAssembler(("depth", "odom"), make_obs=None, max_pending=4096))
-        link.assembler._make_obs = lambda parts, lk=link: self._make_obs(lk, parts)
-        prefix = f"{ns}/" if ns else ""
+    def _make_link(self, session: SimSession) -> SimLink:
+        link = SimLink(session)
+        prefix = f"{session.ns}/" if session.ns else ""
         depth = int(self.p["queue_depth"])
         self.create_subscription(Image, prefix + "depth/image", lambda m, lk=link: self._on_depth(lk, m),
                                  _qos(depth))
@@ -275,6 +323,24 @@ class TrainerNode(Node):
         self._push_weights(link)
         return link
 
+    # ---------------------------------------------------------------------------- parameters
+    def _apply_settings(self) -> None:
+        s, p = self.settings, self.p
+        s.world, s.obstacle_order = str(p["world"]), str(p["obstacle_order"])
+        s.first_seed = int(p["reset_seed"])
+        s.flush_s, s.reset_timeout = float(p["episode_flush_s"]), float(p["reset_timeout"])
+        s.reset_retries = int(p["reset_retries"])
+
+    def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
+        """Runtime changes (the descriptors already refused read-only ones and values out of range)."""
+        values = {**self.p, **{q.name: _value_of(q) for q in params if q.name in PARAMETERS}}
+        error = validate_parameters(values)
+        if error:
+            return SetParametersResult(successful=False, reason=error)
+        self.p = values
+        self._apply_settings()
+        return SetParametersResult(successful=True)
+
     # ------------------------------------------------------------------------------- helpers
     def _warn(self, key: str, text: str) -> None:
         now = time.monotonic()
@@ -291,90 +357,44 @@ class TrainerNode(Node):
         link.weights_pub.publish(msg)
         link.pushed_version = int(self.version)
 
-    def _make_obs(self, link: SimLink, parts: dict[str, Any]) -> dict[str, np.ndarray]:
-        if link.goal is None:
-            raise ValueError("no goal received yet")
-        x, y, yaw = parts["odom"]
-        return {"depth": parts["depth"][None],
-                "state": np.asarray(heading_state(x, y, yaw, *link.goal), dtype=np.float32)}
+    @property
+    def episodes_started(self) -> int:
+        """Learned episodes plus those being reset, flown or learned now: what the budget has spent."""
+        return self.episodes_done + sum(lk.session.in_flight for lk in self.links)
 
     # ----------------------------------------------------------------------------- callbacks
     def _on_depth(self, link: SimLink, msg: Image) -> None:
-        try:
-            depth = decode_depth_image(msg.encoding, msg.height, msg.width, msg.step, bytes(msg.data),
-                                       bool(msg.is_bigendian), self.max_range_m)
-        except ImageError as exc:
-            self.counters["bad_images"] += 1
-            self._warn("image", f"[{link.label}] dropped a depth image: {exc}")
-            return
-        if depth.shape != self._expected_size and not link.size_checked:
-            link.size_checked = True
-            h, w = self._expected_size
-            self.get_logger().warning(
-                f"[{link.label}] depth images are {depth.shape[1]}x{depth.shape[0]} but the learner config's "
-                f"env renders {w}x{h} (evaluation uses the config): set the simulator's image_width/height "
-                "and the config's env alike")
-        link.assembler.add_part(stamp_ns(msg.header.stamp), "depth", depth)
-        self._after_piece(link)
+        if link.session.add_image(stamp_ns(msg.header.stamp), msg.encoding, msg.height, msg.width, msg.step,
+                                  bytes(msg.data), bool(msg.is_bigendian)):
+            self._after_piece(link)
 
     def _on_odom(self, link: SimLink, msg: Odometry) -> None:
         pose = msg.pose.pose
-        x, y, yaw = float(pose.position.x), float(pose.position.y), yaw_of(pose.orientation)
-        if not all(math.isfinite(v) for v in (x, y, yaw)):
-            self.counters["bad_odom"] += 1
-            self._warn("odom", f"[{link.label}] dropped odometry with a non-finite pose")
-            return
-        link.assembler.add_part(stamp_ns(msg.header.stamp), "odom", (x, y, yaw))
-        self._after_piece(link)
+        if link.session.add_odom(stamp_ns(msg.header.stamp), float(pose.position.x), float(pose.position.y),
+                                 yaw_of(pose.orientation)):
+            self._after_piece(link)
 
     def _on_goal(self, link: SimLink, msg: PoseStamped) -> None:
-        x, y = float(msg.pose.position.x), float(msg.pose.position.y)
-        if not (math.isfinite(x) and math.isfinite(y)):
-            self.counters["bad_goals"] += 1
-            self._warn("goal", f"[{link.label}] ignored a goal with a non-finite position")
-            return
-        link.goal = (x, y)
+        link.session.set_goal(float(msg.pose.position.x), float(msg.pose.position.y))
 
     def _on_cmd(self, link: SimLink, msg: TwistStamped) -> None:
-        v, w = float(msg.twist.linear.x), float(msg.twist.angular.z)
-        if not (math.isfinite(v) and math.isfinite(w)):
-            self.counters["bad_commands"] += 1
-            self._warn("cmd", f"[{link.label}] dropped a non-finite cmd_vel ({v}, {w})")
-            return
-        if v == 0.0 and w == 0.0:
-            # The policy's "no action" (no weights, emergency stop, bad image): the simulator hovers,
-            # which is no action of the policy; the transition is left out.
-            self.counters["bad_commands"] += 1
-            self._warn("zero", f"[{link.label}] zero cmd_vel (policy had no action); transition left out")
-            return
-        lo, hi = self._bounds
-        link.assembler.add_action(stamp_ns(msg.header.stamp),
-                                  np.clip(np.array([v, w], dtype=np.float32), lo, hi))
-        self._after_piece(link)
+        if link.session.add_command(stamp_ns(msg.header.stamp), float(msg.twist.linear.x),
+                                    float(msg.twist.angular.z)):
+            self._after_piece(link)
 
     def _on_step_info(self, link: SimLink, msg: StepInfo) -> None:
-        rec = step_record(msg)
-        stamp = stamp_ns(msg.header.stamp)
-        if not link.assembler.add_step_info(stamp, rec):
-            reason = link.assembler.stats.last_reject
-            if "old episode" in reason or "reported twice" in reason or "second step_info" in reason:
-                return  # the simulator republishes a waiting observation: expected, not an error
-            self.counters["rejected_step_info"] += 1
-            self._warn("step_info", f"[{link.label}] ignored step_info: {reason}")
-            return
-        if rec.done:
-            link.end_seen = time.monotonic()
-        self._after_piece(link)
+        if link.session.add_step_info(stamp_ns(msg.header.stamp), step_record(msg), time.monotonic()):
+            self._after_piece(link)
 
     def _after_piece(self, link: SimLink) -> None:
-        if link.assembler.has_finished:
+        if link.session.has_finished:
             self._tick()
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        own = self.get_namespace().rstrip("/")
         for status in msg.status:
             name = str(status.hardware_id)
             for link in self.links:
-                own = self.get_namespace().rstrip("/")
                 want = f"/{link.ns}/policy_node" if link.ns else f"{own}/policy_node"
                 if name != want:
                     continue
@@ -384,10 +404,6 @@ class TrainerNode(Node):
                             link.policy_version = int(kv.value)
                         except ValueError:
                             link.policy_version = None
-
-    @property
-    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        return self._action_low, self._action_high
 
     # ----------------------------------------------------------------------------- main loop
     def _tick(self) -> None:
@@ -399,112 +415,88 @@ class TrainerNode(Node):
         self._collect_job()
         if self._job is None and self._jobs:
             self._start_job()
-        if (not self.finished and self.episodes_done >= self.budget and self._job is None and not self._jobs
-                and all(lk.state in ("idle", "starting") for lk in self.links)):
+        if self.finished or self._job is not None or self._jobs:
+            return
+        states = [lk.session.state for lk in self.links]
+        if self.episodes_done >= self.budget and all(st in (IDLE, STARTING, FAILED) for st in states):
             self.finished = True
             self.get_logger().info(f"episode budget {self.budget} reached")
+        elif all(st in (IDLE, FAILED) for st in states) and FAILED in states:
+            self.finished, self.exit_code = True, 1
+            self.get_logger().error(f"no simulator left to train with after {self.episodes_done} of "
+                                    f"{self.budget} episodes: stopping")
 
     def _drive(self, link: SimLink, now: float) -> None:
-        if link.state == "starting":
-            if self.episodes_started >= self.budget:
-                link.state = "idle"
-                return
-            if not link.reset_client.service_is_ready():
-                self._warn(f"wait_{link.ns}", f"[{link.label}] waiting for the reset service")
-                return
-            wait = float(self.p["wait_for_policy_s"])
-            if wait > 0 and link.policy_version is None and now - self.started < wait:
-                return  # give the policy node time to load the weights pushed at start-up
-            if (link.first_reset and wait > 0 and now - self.started < wait
-                    and not all(self._ready_to_start(lk) for lk in self.links)):
-                return  # the first episodes of all simulators start together, so each one contributes
-            if link.policy_version is None and wait > 0:
-                self._warn(f"policy_{link.ns}", f"[{link.label}] no policy node reported weights within "
-                           f"{wait:.0f} s; resetting anyway")
-            self._send_reset(link)
-        elif link.state == "resetting":
+        s = link.session
+        if s.state == RESETTING:
             fut = link.reset_future
             if fut is not None and fut.done():
-                self._reset_answered(link, fut)
-            elif now - link.reset_sent > float(self.p["reset_timeout_s"]):
-                self.counters["reset_failures"] += 1
-                self._warn(f"reset_{link.ns}", f"[{link.label}] reset got no answer; retrying")
-                self._send_reset(link)
-        if link.state == "running":
-            self._collect_episodes(link, now)
+                self._reset_answered(link, fut, now)
+            elif s.reset_overdue(now):
+                link.reset_client.remove_pending_request(fut)
+                link.reset_future = None
+                self._reset_failed(link, f"no answer within {s.settings.reset_timeout:g} s")
+        if s.state == STARTING:
+            self._maybe_reset(link, now)
+        episode = s.poll(now)
+        if episode is not None:
+            self._jobs.append((link, episode))
+
+    def _maybe_reset(self, link: SimLink, now: float) -> None:
+        s = link.session
+        if self.episodes_started >= self.budget:
+            s.stop()
+            return
+        if not link.reset_client.service_is_ready():
+            self._warn(f"wait_{link.ns}", f"[{link.label}] waiting for the reset service")
+            return
+        wait = float(self.p["wait_for_policy_s"])
+        if wait > 0 and link.policy_version is None and now - self.started < wait:
+            return  # give the policy node time to load the weights pushed at start-up
+        if (s.first_reset and wait > 0 and now - self.started < wait
+                and not all(self._ready_to_start(lk) for lk in self.links)):
+            return  # the first episodes of all simulators start together, so each one contributes
+        if link.policy_version is None and wait > 0:
+            self._warn(f"policy_{link.ns}", f"[{link.label}] no policy node reported weights within "
+                       f"{wait:.0f} s; resetting anyway")
+        self._send_reset(link, now)
 
     @staticmethod
     def _ready_to_start(link: SimLink) -> bool:
-        """The simulator serves reset and its policy node has reported loaded weights."""
+        """The simulator serves reset and its policy node has reported loaded weights (or gave up)."""
+        if link.session.state == FAILED:
+            return True
         return link.reset_client.service_is_ready() and link.policy_version is not None
 
-    def _send_reset(self, link: SimLink) -> None:
-        if not link.counted:
-            self.episodes_started += 1
-            link.counted = True
+    def _send_reset(self, link: SimLink, now: float) -> None:
+        request = link.session.begin_reset(now)
         req = Reset.Request()
-        req.world = str(self.p["world"])
-        req.obstacle_order = str(self.p["obstacle_order"])
-        req.seed = int(self.p["reset_seed"]) if link.first_reset else -1
+        req.world, req.obstacle_order, req.seed = request.world, request.obstacle_order, request.seed
         link.reset_future = link.reset_client.call_async(req)
         link.reset_future.add_done_callback(lambda _f: self._wake.trigger())
-        link.reset_sent = time.monotonic()
-        link.state = "resetting"
 
-    def _reset_answered(self, link: SimLink, fut: Any) -> None:
+    def _reset_answered(self, link: SimLink, fut: Any, now: float) -> None:
+        link.reset_future = None
         try:
             resp = fut.result()
         except Exception as exc:  # the service died mid-call
-            resp = None
-            self._warn(f"reset_{link.ns}", f"[{link.label}] reset failed: {exc}")
+            self._reset_failed(link, f"reset call failed: {exc}")
+            return
         if resp is None or not resp.accepted:
-            self.counters["reset_failures"] += 1
-            if resp is not None:
-                self._warn(f"reset_{link.ns}", f"[{link.label}] reset refused: {resp.message}")
-            link.state = "starting"  # retried on a later tick
-            link.reset_future = None
-            link.counted = False
-            self.episodes_started -= 1
+            self._reset_failed(link, f"reset refused: {resp.message if resp is not None else 'no response'}")
             return
-        link.first_reset = False
-        link.owned.add(int(resp.episode_id))
-        link.assembler.expect(int(resp.episode_id))
-        link.reset_future = None
-        link.state = "running"
-        link.end_seen = None
-        link.episode_started = time.monotonic()
-        link.counted = False
-        for ep in link.held:
-            self._route(link, ep)
-        link.held.clear()
+        link.session.reset_accepted(int(resp.episode_id), now)
 
-    def _collect_episodes(self, link: SimLink, now: float) -> None:
-        finished = link.assembler.poll()
-        if not finished and link.assembler.waiting_for_end and link.end_seen is not None \
-                and now - link.end_seen > float(self.p["episode_flush_s"]):
-            ep = link.assembler.flush()
-            if ep is not None:
-                self.counters["flushed_episodes"] += 1
-                self._warn("flush", f"[{link.label}] episode {ep.episode_id} finished without "
-                           f"{ep.missing} transition(s) whose pieces never arrived")
-            finished = link.assembler.poll()
-        for ep in finished:
-            self._route(link, ep)
-
-    def _route(self, link: SimLink, ep: FinishedEpisode) -> None:
-        if link.state == "resetting":
-            link.held.append(ep)
+    def _reset_failed(self, link: SimLink, reason: str) -> None:
+        s = link.session
+        if s.reset_failed(reason):
+            self._warn(f"reset_{link.ns}", f"[{link.label}] {reason}; retrying (attempt {s.attempts + 1} of "
+                       f"{s.settings.reset_retries + 1})")
             return
-        if ep.episode_id not in link.owned or ep.interrupted:
-            self.counters["foreign_episodes"] += 1
-            self.get_logger().info(f"[{link.label}] dropped episode {ep.episode_id} ({ep.length} steps): "
-                                   f"{'interrupted' if ep.interrupted else 'not started by this trainer'}")
-            return
-        link.owned.discard(ep.episode_id)
-        if link.state != "running":
-            return
-        link.state = "learning"
-        self._jobs.append((link, ep))
+        self.get_logger().error(f"[{link.label}] giving up on this simulator: {s.failure}; its session stops")
+        for other in self.links:  # the budget it held is free again for simulators that had stopped
+            if other.session.state == IDLE:
+                other.session.state = STARTING
 
     # ------------------------------------------------------------------------------ learning
     def _start_job(self) -> None:
@@ -524,28 +516,23 @@ class TrainerNode(Node):
         return stats, stats.version, payload, self._maybe_evaluate(number)
 
     def _maybe_evaluate(self, number: int) -> dict[str, Any] | None:
-        """(worker thread) Deterministic in-process evaluation every ``eval.every_episodes``; the best
-        one so far is kept as best.pt (``eval.keep_best``), as ``dacsac train`` does."""
-        e = self.learner.config.eval
-        if not (self.p["evaluate"] and e.every_episodes and e.episodes and number % e.every_episodes == 0):
+        """(worker thread) ``train.periodic_evaluation``: deterministic rounds every ``eval.every_episodes``,
+        the best so far kept as best.pt (``eval.keep_best``), as ``dacsac train`` does."""
+        if not self.p["evaluate"]:
             return None
-        from dacsac_trainer.checkpoint import save_checkpoint
-        from dacsac_trainer.train import evaluate_learner, make_env
+        from dacsac_trainer.train import make_env, periodic_evaluation
 
-        t0 = time.perf_counter()
+        e = self.learner.config.eval
+        if not (e.every_episodes and e.episodes and number % e.every_episodes == 0):
+            return None
         if self._eval_env is None:
             world = str(self.p["world"]) or "env1"
             self._eval_env = make_env(self.learner.config, world, str(self.p["obstacle_order"]) or None,
                                       int(self.p["seed"]))
-        ev: dict[str, Any] = evaluate_learner(self.learner, self._eval_env, e.episodes,
-                                              seed=10_000_000 + number * 1000)
-        ev["episode"] = number
-        if e.keep_best and ev["success_rate"] > self.best_success:
+        ev = periodic_evaluation(self.learner, self._eval_env, number, self.best_success, self.out_dir,
+                                 seed=10_000_000 + number * 1000)
+        if ev is not None and ev.get("best"):
             self.best_success = float(ev["success_rate"])
-            save_checkpoint(self.learner, self.out_dir / "best.pt", include_buffers=False,
-                            extra={"episode": number, **ev})
-            ev["best"] = True
-        ev["seconds"] = round(time.perf_counter() - t0, 2)
         return ev
 
     def _collect_job(self, final: bool = False) -> None:
@@ -553,7 +540,7 @@ class TrainerNode(Node):
             return
         link, ep, job = self._job_link, self._job_episode, self._job
         self._job = self._job_link = None
-        assert link is not None
+        assert link is not None and ep is not None
         try:
             stats, version, payload, evaluation = job.result()  # final: waits for a running update
         except Exception as exc:
@@ -563,23 +550,24 @@ class TrainerNode(Node):
             self.version, self._payload = version, payload
         self.episodes_done += 1
         self.transitions += ep.length
+        link.session.episode_learned()
         if stats is not None:
-            self.counters["updates"] += int(stats.n_updates)
+            self.updates += int(stats.n_updates)
         self._record(link, ep, stats)
         if evaluation is not None:
             self._report_evaluation(evaluation)
         if link.pushed_version != self.version:
             self._push_weights(link)  # only a newer version: policies refuse a repeated one
         if final:
-            link.state = "idle"
+            link.session.stop()
             return
         k = int(self.p["checkpoint_every"])
         if k > 0 and self.episodes_done % k == 0 and self.episodes_done < self.budget:
             self.save_checkpoint(wait=False)
         if self.episodes_started < self.budget:
-            self._send_reset(link)
+            self._send_reset(link, time.monotonic())
         else:
-            link.state = "idle"
+            link.session.stop()
 
     # --------------------------------------------------------------------------- bookkeeping
     def _report_evaluation(self, ev: dict[str, Any]) -> None:
@@ -590,11 +578,11 @@ class TrainerNode(Node):
         self.get_logger().info(
             f"evaluation after episode {ev['episode']}: success {ev['success_rate']:.0%}, mean reward "
             f"{ev['mean_reward']:.1f} ({ev['seconds']:.1f} s){'; new best.pt' if ev.get('best') else ''}")
-        if self._tb is not None:
-            self._tb.add_scalar("eval/success_rate", ev["success_rate"], ev["episode"])
-            self._tb.add_scalar("eval/mean_reward", ev["mean_reward"], ev["episode"])
+        self.runlog.log_evaluation(ev["episode"], ev["success_rate"], ev["mean_reward"])
 
     def _record(self, link: SimLink, ep: FinishedEpisode, stats: Any) -> None:
+        now = time.monotonic()
+        losses = {k: float(v) for k, v in stats.losses.items()} if stats is not None else {}
         row = {
             "episode": self.episodes_done, "ns": link.ns, "episode_id": ep.episode_id, "steps": ep.length,
             "outcome": ep.outcome, "success": bool(ep.success), "reward": round(ep.total_reward, 4),
@@ -602,25 +590,25 @@ class TrainerNode(Node):
             "complete": ep.complete, "updates": int(stats.n_updates) if stats else 0,
             "update_s": round(float(stats.seconds), 3) if stats else 0.0,
             "version": int(self.version), "transitions": int(self.transitions),
-            "wall_s": round(time.monotonic() - self.started, 2),
-            "episode_s": round(time.monotonic() - link.episode_started, 3),
+            "wall_s": round(now - self.started, 2),
+            "episode_s": round(now - link.session.episode_started_at, 3),
         }
-        if stats is not None:
-            row.update({k: round(float(v), 5) for k, v in stats.losses.items()})
-        self.history.append(row)
-        self.recent.append(row["success"])
-        self.recent_reward.append(row["reward"])
-        self._append_csv(row)
-        self._append_train_csv(row, stats)
+        self.runlog.append_csv(EPISODES_CSV, EPISODE_FIELDS, row)
+        self.runlog.log_episode(episode=row["episode"], world=str(self.p["world"]) or "sim", steps=ep.length,
+                                reward=ep.total_reward, outcome=ep.outcome, success=ep.success,
+                                n_updates=row["updates"], version=row["version"], losses=losses,
+                                update_s=row["update_s"], wall_s=row["episode_s"])
+        self.episode_log.append({k: row[k] for k in ("ns", "episode_id", "steps", "outcome")})
         self._emit_progress(row, link)
 
     def _emit_progress(self, row: dict[str, Any] | None, link: SimLink | None) -> None:
+        window = int(self.p["success_window"])
+        seen = bool(self.runlog.rewards)
         progress = {
             "episode": self.episodes_done, "episodes": self.budget, "version": int(self.version),
             "transitions": int(self.transitions),
-            "success_rate": (sum(self.recent) / len(self.recent)) if self.recent else None,
-            "mean_reward": (sum(self.recent_reward) / len(self.recent_reward))
-            if self.recent_reward else None,
+            "success_rate": self.runlog.success_rate(window) if seen else None,
+            "mean_reward": self.runlog.mean_reward(window) if seen else None,
             "wall_s": round(time.monotonic() - self.started, 2),
         }
         if row is not None:
@@ -628,117 +616,57 @@ class TrainerNode(Node):
                              "ns": row["ns"], "episode_id": row["episode_id"], "updates": row["updates"]})
         print(PROGRESS_PREFIX + json.dumps(progress), flush=True)
         if row is not None:
+            shown = min(window, len(self.runlog.rewards))
             self.get_logger().info(
                 f"episode {self.episodes_done}/{self.budget} [{link.label if link else ''}] {row['outcome']} "
-                f"steps {row['steps']} reward {row['reward']:.1f} success({len(self.recent)}) "
+                f"steps {row['steps']} reward {row['reward']:.1f} success({shown}) "
                 f"{progress['success_rate']:.0%} updates {row['updates']} ({row['update_s']:.1f} s) "
                 f"v{self.version}")
 
-    def _append_csv(self, row: dict[str, Any]) -> None:
-        path = self.out_dir / "episodes.csv"
-        new = not path.exists()
-        keys = ["episode", "ns", "episode_id", "steps", "outcome", "success", "reward", "distance_to_goal",
-                "complete", "updates", "update_s", "version", "transitions", "wall_s", "episode_s"]
-        with path.open("a", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
-            if new:
-                writer.writeheader()
-            writer.writerow(row)
-
-    def _append_train_csv(self, row: dict[str, Any], stats: Any) -> None:
-        """progress.csv and TensorBoard scalars exactly as ``dacsac train`` writes them."""
-        from dacsac_trainer.train import CSV_FIELDS
-
-        loss = stats.losses if stats is not None else {}
-        train_row = {
-            "episode": row["episode"], "world": self.p["world"] or "sim", "steps": row["steps"],
-            "reward": row["reward"], "outcome": row["outcome"], "success": int(row["success"]),
-            "n_updates": row["updates"], "version": row["version"],
-            "alpha": round(loss.get("alpha", math.nan), 6),
-            "critic_loss": round(loss.get("critic_loss", math.nan), 6),
-            "q_mean": round(loss.get("q_mean", math.nan), 4), "update_s": row["update_s"],
-            "wall_s": row["episode_s"],
-        }
-        path = self.out_dir / "progress.csv"
-        new = not path.exists()
-        with path.open("a", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=CSV_FIELDS, extrasaction="ignore")
-            if new:
-                writer.writeheader()
-            writer.writerow(train_row)
-        if self._tb is not None:
-            n = row["episode"]
-            self._tb.add_scalar("episode/reward", row["reward"], n)
-            rate = float(np.mean([h["success"] for h in self.history[-50:]]))
-            self._tb.add_scalar("episode/success_rate_50", rate, n)
-            self._tb.add_scalar("episode/steps", row["steps"], n)
-            for k, v in loss.items():
-                self._tb.add_scalar(f"update/{k}", v, n)
-
-    def _load_history(self) -> list[dict[str, Any]]:
-        """Per-episode reward and success so far: from the resumed checkpoint, else empty (fresh logs)."""
-        logs = [self.out_dir / "episodes.csv", self.out_dir / "progress.csv"]
-        if not self.p["resume"]:
-            for path in logs:
-                path.unlink(missing_ok=True)  # a fresh run: do not mix its logs with an old one's
-            return []
-        extra = getattr(self, "_resumed_extra", {}) or {}
-        for path in logs:  # rows written after the checkpoint was saved belong to a lost future
-            if path.exists():
-                with path.open() as fh:
-                    rows = list(csv.reader(fh))
-                keep = [r for r in rows[1:] if r and r[0].isdigit() and int(r[0]) <= self.episodes_done]
-                with path.open("w", newline="") as fh:
-                    csv.writer(fh).writerows(rows[:1] + keep)
-        return [{"episode": i + 1, "reward": float(r), "success": bool(ok)}
-                for i, (r, ok) in enumerate(zip(extra.get("rewards", []), extra.get("successes", []),
-                                                strict=False))]
+    def counters(self) -> dict[str, int]:
+        """Rejected input and failures of all sessions, plus the learner updates made here."""
+        total: dict[str, int] = {}
+        for link in self.links:
+            for key, value in link.session.counters.items():
+                total[key] = total.get(key, 0) + value
+        total["updates"] = self.updates
+        return total
 
     def summary(self) -> dict[str, Any]:
-        stats = {lk.label: vars(lk.assembler.stats) for lk in self.links}
+        stats = {lk.label: vars(lk.session.assembler.stats) for lk in self.links}
+        failed = {lk.label: lk.session.failure for lk in self.links if lk.session.state == FAILED}
         return {"episodes": self.episodes_done, "budget": self.budget, "transitions": int(self.transitions),
-                "version": int(self.version), "counters": dict(self.counters), "assembler": stats,
+                "version": int(self.version), "counters": self.counters(), "assembler": stats,
+                "failed_simulators": failed,
                 "checkpoint": str(self.checkpoint_path), "wall_s": round(time.monotonic() - self.started, 2),
-                "episode_log": [{"ns": h.get("ns"), "episode_id": h.get("episode_id"),
-                                 "steps": h.get("steps"), "outcome": h.get("outcome")}
-                                for h in self.history if "ns" in h]}
+                "episode_log": list(self.episode_log)}
 
     # ---------------------------------------------------------------------------- checkpoint
     def save_checkpoint(self, wait: bool = True) -> None:
         """Save on the worker thread (after any running update); ``wait`` blocks until written."""
         # The keys of ``dacsac train`` checkpoints (episode, rewards, successes, best_success) plus ours.
+        history = self.runlog.history()
         extra = {"episode": int(self.episodes_done), "transitions": int(self.transitions),
-                 "version": int(self.version), "rewards": [float(h["reward"]) for h in self.history],
-                 "successes": [bool(h["success"]) for h in self.history],
+                 "version": int(self.version), **history,
                  "best_success": float(self.best_success), "evaluations": list(self.evaluations)}
-        fut = self._worker.submit(self._save, extra, self.summary(), list(self.history))
+        fut = self._worker.submit(self._save, extra, self.summary(), history)
         if wait:
             fut.result()
 
-    def _save(self, extra: dict[str, Any], summary: dict[str, Any], history: list[dict[str, Any]]) -> None:
+    def _save(self, extra: dict[str, Any], summary: dict[str, Any], history: dict[str, list]) -> None:
         from dacsac_trainer.checkpoint import save_checkpoint
 
         t0 = time.perf_counter()
         save_checkpoint(self.learner, self.checkpoint_path, include_buffers=bool(self.p["save_buffers"]),
                         extra=extra)
-        (self.out_dir / "trainer_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-        last = history[-50:]
-        train_summary = {  # the keys of dacsac train's summary.json
-            "episodes": len(history),
-            "success_rate_last_50": float(np.mean([h["success"] for h in last])) if last else 0.0,
-            "mean_reward_last_50": float(np.mean([h["reward"] for h in last])) if last else 0.0,
-            "best_eval_success": float(extra["best_success"]),
-            "total_updates": int(self.learner.total_updates),
-            "total_steps": int(self.learner.total_steps), "version": int(self.learner.version),
-            "wall_s": float(summary["wall_s"]),
-        }
-        (self.out_dir / "summary.json").write_text(json.dumps(train_summary, indent=2) + "\n")
+        self.runlog.write_json("trainer_summary.json", summary)
+        self.runlog.write_summary(best_eval_success=extra["best_success"],
+                                  total_updates=self.learner.total_updates,
+                                  total_steps=self.learner.total_steps, version=self.learner.version,
+                                  wall_s=summary["wall_s"], history=history)
         if self.p["plot"]:
             try:
-                from dacsac_trainer.train import plot_rewards
-
-                plot_rewards([float(h["reward"]) for h in history], self.out_dir / "reward_curve.png",
-                             title=f"{self.learner.config.algo} over ROS 2 ({len(self.links)} sim)")
+                self.runlog.plot(f"{self.learner.config.algo} over ROS 2 ({len(self.links)} sim)", history)
             except Exception as exc:  # a missing plotting backend never costs the checkpoint
                 self.get_logger().warning(f"reward plot failed: {exc}")
         self.get_logger().info(f"checkpoint saved: {self.checkpoint_path} ({extra['episode']} episodes, "
@@ -753,8 +681,7 @@ class TrainerNode(Node):
 
     def close(self) -> None:
         self._worker.shutdown(wait=True)
-        if self._tb is not None:
-            self._tb.close()
+        self.runlog.close()
 
 
 def _action_bounds(cfg: Any) -> tuple[list[float], list[float]]:
@@ -793,8 +720,9 @@ def main(args: list[str] | None = None) -> int:
                 raise
             except Exception:  # a callback failed: log it and keep training, never die on a message
                 node.get_logger().error("callback raised; continuing:\n" + traceback.format_exc())
-    except (ValueError, TypeError) as exc:
-        rclpy.logging.get_logger("trainer_node").fatal(f"cannot start: {exc}")
+        code = node.exit_code
+    except (ValueError, TypeError, ParameterException) as exc:
+        rclpy.logging.get_logger("trainer_node").fatal(f"invalid parameter: {exc}")
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -805,7 +733,8 @@ def main(args: list[str] | None = None) -> int:
                 node._collect_job(final=True)  # an update in progress finishes and is counted
             except Exception as exc:
                 node.get_logger().error(f"last update failed: {exc!r}")
-            why = "budget reached" if node.finished else "shutdown requested"
+            why = "budget reached" if node.finished and node.exit_code == 0 else \
+                "no simulator left" if node.finished else "shutdown requested"
             node.get_logger().info(f"{why}: saving the final checkpoint")
             try:
                 node.save_checkpoint(wait=True)
