@@ -9,7 +9,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 DEPS_STAMP := $(VENV)/.dacsac-deps
 BUILD_STAMP := ros_ws/install/.dacsac-build
-PKGS := uav_sim dacsac_policy dacsac_trainer dacsac_drone
+PKGS := dacsac_ros uav_sim dacsac_policy dacsac_trainer dacsac_drone
 # Every ROS process started from here keeps DDS discovery on this host (see docs/ros.md, scale-out).
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 WITH_ENV := source ./env.sh &&

@@ -13,7 +13,9 @@ import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 PYTHON_PACKAGES = ("uav_sim", "dacsac_policy", "dacsac_trainer", "dacsac_drone")
-ALL_PACKAGES = ("dacsac_interfaces", "dacsac_bringup", *PYTHON_PACKAGES)
+# ROS-side packages: every module may import rclpy (what all nodes share: QoS, stamps, params, spin).
+ROS_PACKAGES = ("dacsac_ros",)
+ALL_PACKAGES = ("dacsac_interfaces", "dacsac_bringup", *ROS_PACKAGES, *PYTHON_PACKAGES)
 # Modules that adapt the core to ROS 2 and may import rclpy; everything else must not.
 ROS_MODULE_SUFFIXES = ("_node", ".stack", ".bench_ros", ".ros_io", ".cli", ".mavlink_bridge")
 
@@ -64,16 +66,28 @@ def test_core_modules_import_without_rclpy(package: str) -> None:
     assert failed == {}, f"core modules need ROS or fail to import: {failed}"
 
 
-@pytest.mark.parametrize("package", PYTHON_PACKAGES)
+@pytest.mark.parametrize("package", PYTHON_PACKAGES + ROS_PACKAGES)
 def test_node_modules_import_with_rclpy(package: str) -> None:
     import importlib
 
     import rclpy  # noqa: F401  (the node modules' dependency must be present)
 
-    for name in (m for m in _modules(package) if _is_ros_module(m)):
+    for name in (m for m in _modules(package) if package in ROS_PACKAGES or _is_ros_module(m)):
         module = importlib.import_module(name)
         if name.endswith("_node"):
             assert callable(getattr(module, "main", None)), f"{name} has no main()"
+
+
+def test_dacsac_ros_depends_on_no_dacsac_package_and_the_node_packages_on_it() -> None:
+    import xml.etree.ElementTree as ET
+
+    def deps(package: str) -> set[str]:
+        root = ET.parse(REPO_ROOT / "ros_ws" / "src" / package / "package.xml").getroot()
+        return {e.text.strip() for e in root if e.tag.endswith("depend") and e.text}
+
+    assert not {d for d in deps("dacsac_ros") if d.startswith("dacsac")}, deps("dacsac_ros")
+    for package in ("uav_sim", "dacsac_policy", "dacsac_trainer"):
+        assert "dacsac_ros" in deps(package), f"{package}/package.xml lacks dacsac_ros"
 
 
 def test_interface_types_import() -> None:

@@ -47,14 +47,15 @@ from __future__ import annotations
 import math
 import sys
 import time
-import traceback
 from collections import OrderedDict
 from typing import Any
 
 import numpy as np
-import rclpy
 import torch
 from dacsac_interfaces.msg import PolicyWeights
+from dacsac_ros.qos import latched_qos, reliable_qos
+from dacsac_ros.spin import run_node
+from dacsac_ros.stamps import stamp_to_ns, yaw_from_quaternion
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
@@ -65,9 +66,6 @@ from rcl_interfaces.msg import (
     ParameterType,
     SetParametersResult,
 )
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
-from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
@@ -92,14 +90,6 @@ PENDING_LIMIT = 32  # unpaired depth images / odometry messages kept in lockstep
 NS = 1_000_000_000
 
 
-def _reliable(depth: int, latched: bool = False) -> QoSProfile:
-    return QoSProfile(
-        depth=depth,
-        reliability=QoSReliabilityPolicy.RELIABLE,
-        durability=QoSDurabilityPolicy.TRANSIENT_LOCAL if latched else QoSDurabilityPolicy.VOLATILE,
-    )
-
-
 def _sensor_qos(reliability: str) -> QoSProfile:
     """Subscription QoS for sensor streams: KEEP_LAST 5, volatile; best effort (REP 2003 sensor data,
     matches reliable and best-effort publishers) or reliable (only reliable publishers)."""
@@ -110,14 +100,6 @@ def _sensor_qos(reliability: str) -> QoSProfile:
                      else QoSReliabilityPolicy.BEST_EFFORT),
         durability=QoSDurabilityPolicy.VOLATILE,
     )
-
-
-def _stamp_ns(stamp: Any) -> int:
-    return int(stamp.sec) * NS + int(stamp.nanosec)
-
-
-def _yaw_of(q: Any) -> float:
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
 def _float_range(lo: float, hi: float) -> list[FloatingPointRange]:
@@ -229,16 +211,16 @@ class PolicyNode(Node):
         self._last_error = ""
 
         msg_type = TwistStamped if self.p["cmd_vel_stamped"] else Twist
-        self.cmd_pub = self.create_publisher(msg_type, "cmd_vel", _reliable(10))
+        self.cmd_pub = self.create_publisher(msg_type, "cmd_vel", reliable_qos(10))
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         sensor = _sensor_qos(str(self.p["sensor_qos"]))
         self.create_subscription(Image, "depth/image", self._on_depth, sensor)
         self.create_subscription(CameraInfo, "depth/camera_info", self._on_camera_info, sensor)
         self.create_subscription(Odometry, "odom", self._on_odom, sensor)
-        self.create_subscription(PoseStamped, "goal", self._on_goal, _reliable(1, latched=True))
-        latched = _reliable(1, latched=True)
+        self.create_subscription(PoseStamped, "goal", self._on_goal, latched_qos())
+        latched = latched_qos()
         self.create_subscription(PolicyWeights, "policy/weights", self._on_weights, latched)
-        self.create_subscription(Bool, "emergency_stop", self._on_estop, _reliable(1, latched=True))
+        self.create_subscription(Bool, "emergency_stop", self._on_estop, latched_qos())
         self.create_timer(float(self.p["diagnostics_period"]), self._publish_diagnostics)
         if not self._lockstep:
             self.create_timer(float(self.p["watchdog_period"]), self._watchdog)
@@ -401,7 +383,7 @@ class PolicyNode(Node):
         self._last_odom_steady = time.monotonic()
         if not self._lockstep:
             return
-        key = _stamp_ns(msg.header.stamp)
+        key = stamp_to_ns(msg.header.stamp)
         pending = self._pending_depth.pop(key, None)
         if pending is not None:
             self._answer(pending[0], pending[1], msg)
@@ -413,7 +395,7 @@ class PolicyNode(Node):
     def _on_depth(self, msg: Image) -> None:
         stamp = msg.header.stamp
         self._last_depth_steady = time.monotonic()
-        self._last_depth_stamp_ns = _stamp_ns(stamp)
+        self._last_depth_stamp_ns = stamp_to_ns(stamp)
         try:
             depth = decode_depth_image(msg.encoding, msg.height, msg.width, msg.step, bytes(msg.data),
                                        bool(msg.is_bigendian), self._max_range())
@@ -426,7 +408,7 @@ class PolicyNode(Node):
         if depth is None:
             return
         if self._lockstep:
-            key = _stamp_ns(stamp)
+            key = stamp_to_ns(stamp)
             odom = self._pending_odom.pop(key, None)
             if odom is not None:
                 self._answer(stamp, depth, odom)
@@ -435,7 +417,7 @@ class PolicyNode(Node):
             while len(self._pending_depth) > PENDING_LIMIT:
                 self._pending_depth.popitem(last=False)
             return
-        age = (self.get_clock().now().nanoseconds - _stamp_ns(stamp)) / NS
+        age = (self.get_clock().now().nanoseconds - stamp_to_ns(stamp)) / NS
         if age > float(self.p["depth_timeout"]):
             self._warn("stale", f"depth image is {age:.3f} s old (> depth_timeout "
                        f"{self.p['depth_timeout']} s); zero velocity")
@@ -474,7 +456,7 @@ class PolicyNode(Node):
         if self._estop:
             self._publish_zero(stamp)
             return
-        key = _stamp_ns(stamp)
+        key = stamp_to_ns(stamp)
         if self._lockstep and self._answers and key < next(reversed(self._answers)):
             self._answers.clear()  # simulated time went back (a restarted simulator): old answers are void
         if key in self._answers:  # a republished observation gets the same action (sampled only once),
@@ -501,7 +483,8 @@ class PolicyNode(Node):
                 self._publish_zero(stamp)
                 return
             pose = odom.pose.pose
-            state = heading_state(pose.position.x, pose.position.y, _yaw_of(pose.orientation), *self._goal)
+            yaw = yaw_from_quaternion(pose.orientation)
+            state = heading_state(pose.position.x, pose.position.y, yaw, *self._goal)
         t0 = time.perf_counter()
         try:
             action = policy.act(depth, state, deterministic=bool(self.p["deterministic"]))
@@ -573,29 +556,7 @@ class PolicyNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    logger = get_logger("policy_node")
-    try:
-        node = PolicyNode()
-    except (ValueError, ParameterException) as exc:
-        logger.fatal(f"invalid parameter: {exc}")
-        rclpy.try_shutdown()
-        return 2
-    try:
-        while rclpy.ok():
-            try:
-                rclpy.spin(node)
-            except (KeyboardInterrupt, ExternalShutdownException):
-                break
-            except Exception:  # a callback failed: log it and keep serving, never die on a message
-                if not rclpy.ok():
-                    break  # shutting down (SIGINT/SIGTERM) while a callback ran
-                logger.error("callback raised; continuing:\n" + traceback.format_exc())
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
+    return run_node(PolicyNode, "policy_node", args)
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -36,27 +36,19 @@ from __future__ import annotations
 import math
 import sys
 import time
-import traceback
 from typing import Any
 
 import numpy as np
-import rclpy
 from dacsac_interfaces.msg import StepInfo
 from dacsac_interfaces.srv import Reset
+from dacsac_ros.params import ParameterTable, declare_parameters, float_range, int_range, set_parameters
+from dacsac_ros.qos import latched_qos, reliable_qos
+from dacsac_ros.spin import run_node
+from dacsac_ros.stamps import stamp_to_ns
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    ParameterType,
-    SetParametersResult,
-)
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
-from rclpy.logging import get_logger
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
 
@@ -69,50 +61,34 @@ RENDERERS = ("analytic", "pybullet")
 HOVER = np.array([math.nan, math.nan])  # CorridorEnv applies a non-finite action as hover (zero velocity)
 
 
-def _reliable(depth: int, latched: bool = False) -> QoSProfile:
-    return QoSProfile(
-        depth=depth,
-        reliability=QoSReliabilityPolicy.RELIABLE,
-        durability=QoSDurabilityPolicy.TRANSIENT_LOCAL if latched else QoSDurabilityPolicy.VOLATILE,
-    )
-
-
-def _float_range(lo: float, hi: float) -> dict[str, Any]:
-    return {"floating_point_range": [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]}
-
-
-def _int_range(lo: int, hi: int) -> dict[str, Any]:
-    return {"integer_range": [IntegerRange(from_value=lo, to_value=hi, step=1)]}
-
-
 # name: (default, description, descriptor extras, read_only)
-PARAMETERS: dict[str, tuple[Any, str, dict[str, Any], bool]] = {
+PARAMETERS: ParameterTable = {
     "world": ("env1", "shipped world (env1, env2, env3) or YAML path; change it with the reset service",
               {}, True),
     "obstacle_order": ("", "wall order for worlds with slots, e.g. 45231; empty = the world's default",
                        {}, True),
-    "seed": (-1, "RNG seed of the first episode; < 0 = unseeded", _int_range(-1, 2**62), True),
+    "seed": (-1, "RNG seed of the first episode; < 0 = unseeded", int_range(-1, 2**62), True),
     "renderer": ("analytic", "depth renderer: analytic (NumPy ray caster) or pybullet", {}, True),
-    "image_width": (64, "depth image width (px)", _int_range(8, 1024), True),
-    "image_height": (64, "depth image height (px)", _int_range(8, 1024), True),
-    "hfov_deg": (90.0, "horizontal field of view (deg)", _float_range(1.0, 179.0), True),
-    "max_range": (20.0, "depth far plane (m); no-return pixels read it", _float_range(0.1, 1000.0), True),
-    "control_period": (0.25, "simulated seconds per step (s)", _float_range(0.001, 10.0), True),
-    "max_steps": (400, "steps per episode before truncation", _int_range(1, 10**9), True),
+    "image_width": (64, "depth image width (px)", int_range(8, 1024), True),
+    "image_height": (64, "depth image height (px)", int_range(8, 1024), True),
+    "hfov_deg": (90.0, "horizontal field of view (deg)", float_range(1.0, 179.0), True),
+    "max_range": (20.0, "depth far plane (m); no-return pixels read it", float_range(0.1, 1000.0), True),
+    "control_period": (0.25, "simulated seconds per step (s)", float_range(0.001, 10.0), True),
+    "max_steps": (400, "steps per episode before truncation", int_range(1, 10**9), True),
     "mode": ("lockstep", "lockstep (step on the answering cmd_vel) or realtime (timer at the control rate)",
              {}, True),
     "command_timeout": (0.5, "realtime: hover when the newest command is older than this (s, wall clock)",
-                        _float_range(0.0, 3600.0), False),
+                        float_range(0.0, 3600.0), False),
     "republish_timeout": (1.0, "lockstep: publish the observation again after this long without an answer "
-                          "(s, wall clock)", _float_range(0.01, 3600.0), False),
+                          "(s, wall clock)", float_range(0.01, 3600.0), False),
     "auto_reset": (False, "start a new episode right after a terminal step (flying without a trainer)",
                    {}, False),
     "cmd_vel_stamped": (True, "subscribe TwistStamped (true) or plain Twist (false) on cmd_vel", {}, True),
     "zero_command_hovers": (True, "apply a command of exactly zero as hover instead of clipping it to v_min",
                             {}, False),
     "start_time": (-1.0, "simulated time of the first observation (s); < 0: 1 s in lockstep, the wall-clock "
-                   "time in realtime", _float_range(-1.0, 1e10), True),
-    "warn_period": (5.0, "seconds between repeats of one warning", _float_range(0.0, 3600.0), False),
+                   "time in realtime", float_range(-1.0, 1e10), True),
+    "warn_period": (5.0, "seconds between repeats of one warning", float_range(0.0, 3600.0), False),
 }
 
 
@@ -126,7 +102,7 @@ def validate_parameters(values: dict[str, Any]) -> str | None:
 
 
 def stamp_key(stamp: Any) -> int:
-    return ros_io.ns_from_time(stamp)
+    return stamp_to_ns(stamp)
 
 
 class SimNode(Node):
@@ -134,10 +110,7 @@ class SimNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("sim_node", **kwargs)
-        for name, (default, text, extra, read_only) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=read_only,
-                                                                      **extra))
-        self.p: dict[str, Any] = {name: self.get_parameter(name).value for name in PARAMETERS}
+        self.p: dict[str, Any] = declare_parameters(self, PARAMETERS)
         error = validate_parameters(self.p)
         if error:
             raise ValueError(error)
@@ -178,14 +151,14 @@ class SimNode(Node):
         self._command_time = -math.inf
         self.steps_total = 0
 
-        self.image_pub = self.create_publisher(Image, "depth/image", _reliable(10))
-        self.info_pub = self.create_publisher(CameraInfo, "depth/camera_info", _reliable(10))
-        self.odom_pub = self.create_publisher(Odometry, "odom", _reliable(10))
-        self.step_pub = self.create_publisher(StepInfo, "step_info", _reliable(50))
-        self.goal_pub = self.create_publisher(PoseStamped, "goal", _reliable(1, latched=True))
+        self.image_pub = self.create_publisher(Image, "depth/image", reliable_qos(10))
+        self.info_pub = self.create_publisher(CameraInfo, "depth/camera_info", reliable_qos(10))
+        self.odom_pub = self.create_publisher(Odometry, "odom", reliable_qos(10))
+        self.step_pub = self.create_publisher(StepInfo, "step_info", reliable_qos(50))
+        self.goal_pub = self.create_publisher(PoseStamped, "goal", latched_qos())
         self.clock_pub = self.create_publisher(Clock, "/clock", 10)
         cmd_type = TwistStamped if self.p["cmd_vel_stamped"] else Twist
-        self.create_subscription(cmd_type, "cmd_vel", self._on_cmd_vel, _reliable(10))
+        self.create_subscription(cmd_type, "cmd_vel", self._on_cmd_vel, reliable_qos(10))
         self.create_service(Reset, "reset", self._on_reset)
 
         seed = int(self.p["seed"])
@@ -203,19 +176,8 @@ class SimNode(Node):
 
     # parameters -------------------------------------------------------------------------------
     def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
-        values = dict(self.p)
-        for param in params:
-            if param.name in PARAMETERS:
-                default = PARAMETERS[param.name][0]
-                if isinstance(default, float) and param.type_ == ParameterType.PARAMETER_INTEGER:
-                    values[param.name] = float(param.value)
-                else:
-                    values[param.name] = param.value
-        error = validate_parameters(values)
-        if error:
-            return SetParametersResult(successful=False, reason=error)
-        self.p = values
-        return SetParametersResult(successful=True)
+        result, self.p = set_parameters(PARAMETERS, self.p, params, validate_parameters)
+        return result
 
     # helpers ----------------------------------------------------------------------------------
     def _warn(self, key: str, text: str) -> None:
@@ -354,31 +316,8 @@ class SimNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    logger = get_logger("sim_node")
-    try:
-        node = SimNode()
-    except (ValueError, ParameterException) as exc:
-        logger.fatal(f"invalid parameter: {exc}")
-        rclpy.try_shutdown()
-        return 2
-    try:
-        while rclpy.ok():
-            try:
-                rclpy.spin(node)
-            except (KeyboardInterrupt, ExternalShutdownException):
-                break
-            except Exception:  # a callback failed: log it and keep serving, never die on a message
-                if not rclpy.ok():
-                    break  # shutting down (SIGINT/SIGTERM) while a callback ran
-                logger.error("callback raised; continuing:\n" + traceback.format_exc())
-    finally:
-        node.env.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(SimNode, "sim_node", args, close=lambda node: node.env.close())
 
 
 if __name__ == "__main__":
     sys.exit(main())
-

@@ -1,0 +1,114 @@
+"""The resilient spin loop of every dacsac node's main().
+
+``run_node(factory, name)`` is a whole main(): init rclpy, build the node (a ValueError or a
+ParameterException from the constructor is an invalid parameter: logged as fatal, exit code 2), spin
+until Ctrl-C / SIGTERM / rclpy.shutdown, then close the node and shut the context down (exit code 0).
+
+``spin(node)`` keeps serving when a callback raises: the traceback is logged as an error and the
+executor spins again, so one bad message never takes a node down. KeyboardInterrupt and
+ExternalShutdownException end it cleanly, and so does an exception raised while the context is
+already shutting down.
+
+``events=True`` (or DACSAC_EXECUTOR=events in the environment) spins with
+``rclpy.experimental.EventsExecutor``, which dispatches callbacks from C++ and costs far less per
+message than the default SingleThreadedExecutor; both run one callback at a time.
+"""
+
+from __future__ import annotations
+
+import os
+import traceback
+from collections.abc import Callable
+from typing import Any
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.logging import get_logger
+from rclpy.node import Node
+
+EXECUTOR_ENV = "DACSAC_EXECUTOR"
+EXECUTORS = ("single", "events")
+
+
+def events_requested(events: bool | None = None) -> bool:
+    """``events`` if given, else DACSAC_EXECUTOR (single | events; unset = single)."""
+    if events is not None:
+        return bool(events)
+    choice = os.environ.get(EXECUTOR_ENV, "single").strip().lower() or "single"
+    if choice not in EXECUTORS:
+        raise ValueError(f"{EXECUTOR_ENV} must be one of {EXECUTORS}, got {choice!r}")
+    return choice == "events"
+
+
+def make_executor(events: bool | None = None, context: Any = None) -> Executor:
+    """A single-threaded executor: EventsExecutor when requested, else SingleThreadedExecutor."""
+    if events_requested(events):
+        from rclpy.experimental import EventsExecutor  # experimental API: imported only when asked for
+
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def _context_ok(node: Node) -> bool:
+    return node.context.ok()
+
+
+def spin(node: Node, executor: Executor | None = None, logger: Any = None) -> None:
+    """Spin ``node`` until shutdown; a callback's exception is logged and spinning goes on."""
+    logger = logger or node.get_logger()
+    own = executor is None
+    executor = executor or make_executor(context=node.context)
+    executor.add_node(node)
+    try:
+        while _context_ok(node):
+            try:
+                executor.spin()
+            except (KeyboardInterrupt, ExternalShutdownException):
+                break
+            except Exception:  # a callback failed: log it and keep serving, never die on a message
+                if not _context_ok(node):
+                    break  # shutting down (SIGINT/SIGTERM) while a callback ran
+                logger.error("callback raised; continuing:\n" + traceback.format_exc())
+            else:
+                break  # spin() returned: the context is shutting down
+    finally:
+        executor.remove_node(node)
+        if own:
+            executor.shutdown()
+
+
+def run_node(
+    factory: Callable[[], Node],
+    name: str,
+    args: list[str] | None = None,
+    *,
+    events: bool | None = None,
+    close: Callable[[Node], None] | None = None,
+) -> int:
+    """A node's whole main(): 0 after a clean shutdown, 2 for an invalid parameter."""
+    rclpy.init(args=args)
+    logger = get_logger(name)
+    try:
+        use_events = events_requested(events)
+        node = factory()
+    except (ValueError, ParameterException) as exc:
+        logger.fatal(f"invalid parameter: {exc}")
+        rclpy.try_shutdown()
+        return 2
+    executor = None
+    try:
+        executor = make_executor(use_events, context=node.context)
+        spin(node, executor, logger)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        try:
+            if close is not None:
+                close(node)
+        finally:
+            if executor is not None:
+                executor.shutdown()
+            node.destroy_node()
+            rclpy.try_shutdown()
+    return 0

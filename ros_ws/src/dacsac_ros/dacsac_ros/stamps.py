@@ -1,0 +1,35 @@
+"""Stamps as integer nanoseconds (the key the nodes pair messages by) and yaw from a quaternion."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from builtin_interfaces.msg import Time
+
+NS_PER_S = 1_000_000_000
+
+
+def stamp_to_ns(stamp: Any) -> int:
+    """Integer nanoseconds of a builtin_interfaces/Time (or anything with ``sec`` and ``nanosec``)."""
+    return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int) -> Time:
+    """builtin_interfaces/Time of integer nanoseconds (>= 0; Time's sec is int32)."""
+    ns = int(ns)
+    if ns < 0:
+        raise ValueError(f"a stamp cannot be negative, got {ns} ns")
+    sec, nanosec = divmod(ns, NS_PER_S)
+    if sec >= 2**31:
+        raise ValueError(f"stamp {ns} ns overflows builtin_interfaces/Time (int32 seconds)")
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def yaw_from_quaternion(q: Any) -> float:
+    """Yaw (rad, about +z, in (-pi, pi]) of a quaternion with fields x, y, z, w (ZYX convention).
+
+    Works for non-unit quaternions (atan2 is scale-free); the zero quaternion gives 0.
+    """
+    x, y, z, w = float(q.x), float(q.y), float(q.z), float(q.w)
+    return math.atan2(2.0 * (w * z + x * y), (w * w + x * x) - (y * y + z * z))
