@@ -54,19 +54,16 @@ import rclpy
 from dacsac_interfaces.msg import PolicyWeights, StepInfo
 from dacsac_interfaces.srv import Reset
 from dacsac_policy.weights import WEIGHTS_FORMAT
+from dacsac_ros.params import ParameterTable, declare_parameters, float_range, int_range, set_parameters
+from dacsac_ros.qos import latched_qos, reliable_qos
+from dacsac_ros.stamps import stamp_to_ns, yaw_from_quaternion
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image
 
@@ -75,7 +72,6 @@ from dacsac_trainer.runlog import RunLog
 from dacsac_trainer.session import FAILED, IDLE, RESETTING, STARTING, SessionSettings, SimSession
 
 PROGRESS_PREFIX = "DACSAC_PROGRESS "
-NS = 1_000_000_000
 OUTCOME_NAMES = {
     StepInfo.OUTCOME_RUNNING: "running",
     StepInfo.OUTCOME_COLLISION: "collision",
@@ -90,50 +86,42 @@ EPISODE_FIELDS = ["episode", "ns", "episode_id", "steps", "outcome", "success", 
 NAMESPACE_RE = re.compile(r"^([A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*)?$")
 
 
-def _float_range(lo: float, hi: float) -> dict[str, Any]:
-    return {"floating_point_range": [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]}
-
-
-def _int_range(lo: int, hi: int) -> dict[str, Any]:
-    return {"integer_range": [IntegerRange(from_value=lo, to_value=hi, step=1)]}
-
-
 # name: (default, description, descriptor extras, read_only). Read-only: fixed when the run starts (the
 # learner, the output folder, the subscriptions and the evaluation env are built from them).
-PARAMETERS: dict[str, tuple[Any, str, dict[str, Any], bool]] = {
+PARAMETERS: ParameterTable = {
     "config": ("", "learner config YAML (dacsac_trainer TrainConfig); empty = config/default.yaml", {}, True),
     "episodes": (100, "episode budget: stop after this many learned episodes in total (resumed ones count)",
-                 _int_range(1, 10**9), True),
+                 int_range(1, 10**9), True),
     "checkpoint_dir": ("runs/ros-train", "folder for checkpoint.pt, best.pt, the logs and plots", {}, True),
     "checkpoint_every": (25, "save a checkpoint every K learned episodes (0 = only at the end)",
-                         _int_range(0, 10**9), False),
+                         int_range(0, 10**9), False),
     "resume": (False, "continue from checkpoint_dir/checkpoint.pt if it exists", {}, True),
     "save_buffers": (True, "include the replay pools in checkpoints (needed for an exact resume)", {}, False),
     "namespaces": ([""], "simulator namespaces, e.g. [sim0, sim1]; \"\" = this node's namespace", {}, True),
-    "seed": (0, "learner seed (network init, sampling)", _int_range(0, 2**62), True),
+    "seed": (0, "learner seed (network init, sampling)", int_range(0, 2**62), True),
     "world": ("", "world requested in every reset and evaluated (empty = the simulator's own; env1 for "
               "the evaluation)", {}, True),
     "obstacle_order": ("", "obstacle order requested in every reset (empty = the simulator's own)", {}, True),
     "reset_seed": (-1, "seed sent with the first reset of each simulator (< 0 = the simulator's stream)",
-                   _int_range(-1, 2**62), True),
+                   int_range(-1, 2**62), True),
     "max_range_m": (0.0, "depth no-return value (m); 0 = the learner config's env.max_range or 20",
-                    _float_range(0.0, 1000.0), True),
-    "torch_threads": (0, "torch threads for learning (0 = torch's default)", _int_range(0, 256), True),
+                    float_range(0.0, 1000.0), True),
+    "torch_threads": (0, "torch threads for learning (0 = torch's default)", int_range(0, 256), True),
     "queue_depth": (1000, "reader queue of every subscription (the trainer is not in the lockstep loop, so "
                     "it may lag behind it; a short keep-last queue would drop pieces)",
-                    _int_range(1, 100_000), True),
+                    int_range(1, 100_000), True),
     "wait_for_policy_s": (20.0, "before the first reset, wait this long for each policy node to report "
-                          "loaded weights on /diagnostics (0 = do not wait)", _float_range(0.0, 3600.0),
+                          "loaded weights on /diagnostics (0 = do not wait)", float_range(0.0, 3600.0),
                           True),
     "episode_flush_s": (5.0, "finish an episode without its missing pieces this long after its last step (s)",
-                        _float_range(0.01, 3600.0), False),
+                        float_range(0.01, 3600.0), False),
     "reset_timeout": (10.0, "a reset call without an answer after this long is a failed attempt (s)",
-                      _float_range(0.01, 3600.0), False),
+                      float_range(0.01, 3600.0), False),
     "reset_retries": (3, "failed reset attempts in a row (timed out or refused) retried after the first; "
-                      "then that simulator's session stops", _int_range(0, 1000), False),
-    "success_window": (20, "episodes in the moving success rate and mean reward", _int_range(1, 100_000),
+                      "then that simulator's session stops", int_range(0, 1000), False),
+    "success_window": (20, "episodes in the moving success rate and mean reward", int_range(1, 100_000),
                        False),
-    "warn_period_s": (5.0, "seconds between repeats of one warning", _float_range(0.0, 3600.0), False),
+    "warn_period_s": (5.0, "seconds between repeats of one warning", float_range(0.0, 3600.0), False),
     "plot": (True, "draw reward_curve.png at checkpoints and at the end", {}, False),
     "evaluate": (True, "periodic deterministic evaluation in this process (learner config eval: every "
                  "N episodes, best.pt); the simulators wait meanwhile", {}, False),
@@ -160,27 +148,6 @@ def validate_parameters(values: dict[str, Any]) -> str | None:
         except (WorldError, OSError) as exc:
             return f"parameter world / obstacle_order: {exc}"
     return None
-
-
-def _value_of(param: Any) -> Any:
-    """A parameter's value in its declared type (an integer given for a float parameter becomes float)."""
-    return float(param.value) if isinstance(PARAMETERS[param.name][0], float) else param.value
-
-
-def _qos(depth: int, latched: bool = False) -> QoSProfile:
-    return QoSProfile(
-        depth=depth,
-        reliability=QoSReliabilityPolicy.RELIABLE,
-        durability=QoSDurabilityPolicy.TRANSIENT_LOCAL if latched else QoSDurabilityPolicy.VOLATILE,
-    )
-
-
-def stamp_ns(stamp: Any) -> int:
-    return int(stamp.sec) * NS + int(stamp.nanosec)
-
-
-def yaw_of(q: Any) -> float:
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
 def step_record(msg: StepInfo) -> StepRecord:
@@ -217,10 +184,7 @@ class TrainerNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("trainer_node", **kwargs)
-        for name, (default, text, extra, read_only) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=read_only,
-                                                                      **extra))
-        self.p: dict[str, Any] = {name: self.get_parameter(name).value for name in PARAMETERS}
+        self.p: dict[str, Any] = declare_parameters(self, PARAMETERS)
         error = validate_parameters(self.p)
         if error:
             raise ValueError(error)
@@ -308,17 +272,17 @@ class TrainerNode(Node):
         prefix = f"{session.ns}/" if session.ns else ""
         depth = int(self.p["queue_depth"])
         self.create_subscription(Image, prefix + "depth/image", lambda m, lk=link: self._on_depth(lk, m),
-                                 _qos(depth))
+                                 reliable_qos(depth))
         self.create_subscription(Odometry, prefix + "odom", lambda m, lk=link: self._on_odom(lk, m),
-                                 _qos(depth))
+                                 reliable_qos(depth))
         self.create_subscription(PoseStamped, prefix + "goal", lambda m, lk=link: self._on_goal(lk, m),
-                                 _qos(1, latched=True))
+                                 latched_qos())
         self.create_subscription(TwistStamped, prefix + "cmd_vel", lambda m, lk=link: self._on_cmd(lk, m),
-                                 _qos(depth))
+                                 reliable_qos(depth))
         self.create_subscription(StepInfo, prefix + "step_info", lambda m, lk=link: self._on_step_info(lk, m),
-                                 _qos(depth))
+                                 reliable_qos(depth))
         link.weights_pub = self.create_publisher(PolicyWeights, prefix + "policy/weights",
-                                                 _qos(1, latched=True))
+                                                 latched_qos())
         link.reset_client = self.create_client(Reset, prefix + "reset")
         self._push_weights(link)
         return link
@@ -333,13 +297,9 @@ class TrainerNode(Node):
 
     def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
         """Runtime changes (the descriptors already refused read-only ones and values out of range)."""
-        values = {**self.p, **{q.name: _value_of(q) for q in params if q.name in PARAMETERS}}
-        error = validate_parameters(values)
-        if error:
-            return SetParametersResult(successful=False, reason=error)
-        self.p = values
+        result, self.p = set_parameters(PARAMETERS, self.p, params, validate_parameters)
         self._apply_settings()
-        return SetParametersResult(successful=True)
+        return result
 
     # ------------------------------------------------------------------------------- helpers
     def _warn(self, key: str, text: str) -> None:
@@ -364,26 +324,26 @@ class TrainerNode(Node):
 
     # ----------------------------------------------------------------------------- callbacks
     def _on_depth(self, link: SimLink, msg: Image) -> None:
-        if link.session.add_image(stamp_ns(msg.header.stamp), msg.encoding, msg.height, msg.width, msg.step,
-                                  bytes(msg.data), bool(msg.is_bigendian)):
+        if link.session.add_image(stamp_to_ns(msg.header.stamp), msg.encoding, msg.height, msg.width,
+                                  msg.step, bytes(msg.data), bool(msg.is_bigendian)):
             self._after_piece(link)
 
     def _on_odom(self, link: SimLink, msg: Odometry) -> None:
         pose = msg.pose.pose
-        if link.session.add_odom(stamp_ns(msg.header.stamp), float(pose.position.x), float(pose.position.y),
-                                 yaw_of(pose.orientation)):
+        if link.session.add_odom(stamp_to_ns(msg.header.stamp), float(pose.position.x),
+                                 float(pose.position.y), yaw_from_quaternion(pose.orientation)):
             self._after_piece(link)
 
     def _on_goal(self, link: SimLink, msg: PoseStamped) -> None:
         link.session.set_goal(float(msg.pose.position.x), float(msg.pose.position.y))
 
     def _on_cmd(self, link: SimLink, msg: TwistStamped) -> None:
-        if link.session.add_command(stamp_ns(msg.header.stamp), float(msg.twist.linear.x),
+        if link.session.add_command(stamp_to_ns(msg.header.stamp), float(msg.twist.linear.x),
                                     float(msg.twist.angular.z)):
             self._after_piece(link)
 
     def _on_step_info(self, link: SimLink, msg: StepInfo) -> None:
-        if link.session.add_step_info(stamp_ns(msg.header.stamp), step_record(msg), time.monotonic()):
+        if link.session.add_step_info(stamp_to_ns(msg.header.stamp), step_record(msg), time.monotonic()):
             self._after_piece(link)
 
     def _after_piece(self, link: SimLink) -> None:
