@@ -395,7 +395,7 @@ def test_best_effort_driver_camera_info_and_stale_odometry(ros, tmp_path: Path) 
     ckpt = tmp_path / "actor.safetensors"
     ckpt.write_bytes(payload(seed=4, version=7))
     node = start({"mode": "realtime", "checkpoint": str(ckpt), "odom_timeout": 0.3, "depth_timeout": 0.5,
-                  "require_camera_info": True, "diagnostics_period": 0.2})
+                  "require_camera_info": True, "fov_tolerance_deg": 0.0, "diagnostics_period": 0.2})
     depth_pub = client.node.create_publisher(Image, "depth/image", qos_profile_sensor_data)
     info_pub = client.node.create_publisher(CameraInfo, "depth/camera_info", qos_profile_sensor_data)
     odom_pub = client.node.create_publisher(Odometry, "odom", qos_profile_sensor_data)

@@ -233,9 +233,11 @@ def fov_crop(
 ) -> FovCrop:
     """The centred crop of a (height x width) pinhole image that covers hfov x vfov degrees.
 
-    Raises FovError when the camera's field of view on either side of the optical axis is narrower
-    than half the trained one by more than ``tolerance_deg`` (then the image is used whole on that
-    axis), or when the intrinsics are not positive and finite.
+    An axis whose two sides are both within ``tolerance_deg`` of half the trained field of view is
+    used whole (so a camera that matches training, up to where its optical centre sits, is never
+    cut). Raises FovError when the camera's field of view on either side of the optical axis is
+    narrower than half the trained one by more than ``tolerance_deg``, or when the intrinsics are not
+    positive and finite.
     """
     for name, value in (("fx", fx), ("fy", fy)):
         if not (math.isfinite(value) and value > 0):
@@ -253,6 +255,9 @@ def fov_crop(
                 f"{min(lo_deg, hi_deg):.1f} deg on its narrower side) is narrower than the {want:.1f} deg "
                 "the actor was trained for; "
                 "retrain with this camera's field of view (EnvConfig hfov_deg / image size)")
+        if max(lo_deg, hi_deg) <= half + tolerance_deg:  # the trained view already, within tolerance
+            spans.append((slice(0, n), lo_deg + hi_deg))
+            continue
         reach = f * math.tan(math.radians(min(half, 89.9)))
         start = max(0, round(c - reach))
         stop = min(n, round(c + reach))

@@ -87,6 +87,9 @@ def test_fov_crop_to_the_trained_field_of_view():
     with pytest.raises(FovError, match="vertical"):
         fov_crop(640, 480, fx, fx, 320.0, 240.0, 90.0, 90.0)  # vertical fov is 2 atan(240 / fx) = 83.6 deg
     assert fov_crop(640, 480, fx, fx, 320.0, 240.0, 90.0, 88.0, tolerance_deg=3.0).rows == slice(0, 480)
+    # the simulator's own 32 x 32, 90 deg camera (optical centre at (16, 15)) is used whole
+    sim = fov_crop(32, 32, 16.0, 16.0, 16.0, 15.0, 90.0, 90.0, tolerance_deg=2.0)
+    assert (sim.rows, sim.cols) == (slice(0, 32), slice(0, 32))
     with pytest.raises(FovError, match="focal"):
         fov_crop(640, 480, 0.0, fx, 320.0, 240.0, 90.0, 60.0)
 
