@@ -53,7 +53,7 @@ from typing import Any
 import numpy as np
 import torch
 from dacsac_interfaces.msg import PolicyWeights
-from dacsac_ros.qos import latched_qos, reliable_qos
+from dacsac_ros.qos import latched_qos, reliable_qos, sensor_qos
 from dacsac_ros.spin import run_node
 from dacsac_ros.stamps import stamp_to_ns, yaw_from_quaternion
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -67,7 +67,6 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.node import Node
-from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Bool
 
@@ -88,18 +87,6 @@ MODES = ("lockstep", "realtime")
 SENSOR_QOS = ("best_effort", "reliable")
 PENDING_LIMIT = 32  # unpaired depth images / odometry messages kept in lockstep mode
 NS = 1_000_000_000
-
-
-def _sensor_qos(reliability: str) -> QoSProfile:
-    """Subscription QoS for sensor streams: KEEP_LAST 5, volatile; best effort (REP 2003 sensor data,
-    matches reliable and best-effort publishers) or reliable (only reliable publishers)."""
-    return QoSProfile(
-        history=QoSHistoryPolicy.KEEP_LAST,
-        depth=5,
-        reliability=(QoSReliabilityPolicy.RELIABLE if reliability == "reliable"
-                     else QoSReliabilityPolicy.BEST_EFFORT),
-        durability=QoSDurabilityPolicy.VOLATILE,
-    )
 
 
 def _float_range(lo: float, hi: float) -> list[FloatingPointRange]:
@@ -213,7 +200,7 @@ class PolicyNode(Node):
         msg_type = TwistStamped if self.p["cmd_vel_stamped"] else Twist
         self.cmd_pub = self.create_publisher(msg_type, "cmd_vel", reliable_qos(10))
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        sensor = _sensor_qos(str(self.p["sensor_qos"]))
+        sensor = sensor_qos(5, str(self.p["sensor_qos"]))
         self.create_subscription(Image, "depth/image", self._on_depth, sensor)
         self.create_subscription(CameraInfo, "depth/camera_info", self._on_camera_info, sensor)
         self.create_subscription(Odometry, "odom", self._on_odom, sensor)
