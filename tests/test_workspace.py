@@ -17,7 +17,7 @@ PYTHON_PACKAGES = ("uav_sim", "dacsac_policy", "dacsac_trainer", "dacsac_drone")
 ROS_PACKAGES = ("dacsac_ros",)
 ALL_PACKAGES = ("dacsac_interfaces", "dacsac_bringup", *ROS_PACKAGES, *PYTHON_PACKAGES)
 # Modules that adapt the core to ROS 2 and may import rclpy; everything else must not.
-ROS_MODULE_SUFFIXES = ("_node", ".stack", ".bench_ros", ".ros_io", ".cli", ".mavlink_bridge")
+ROS_MODULE_SUFFIXES = ("_node", ".bench_ros", ".ros_io", ".cli", ".mavlink_bridge")
 
 
 def _modules(package: str) -> list[str]:
