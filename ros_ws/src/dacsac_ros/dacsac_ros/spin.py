@@ -9,9 +9,13 @@ executor spins again, so one bad message never takes a node down. KeyboardInterr
 ExternalShutdownException end it cleanly, and so does an exception raised while the context is
 already shutting down.
 
-``events=True`` (or DACSAC_EXECUTOR=events in the environment) spins with
-``rclpy.experimental.EventsExecutor``, which dispatches callbacks from C++ and costs far less per
-message than the default SingleThreadedExecutor; both run one callback at a time.
+The executor is ``rclpy.experimental.EventsExecutor`` unless ``events=False`` or
+DACSAC_EXECUTOR=single in the environment: it dispatches callbacks from C++ and costs far less per
+message than SingleThreadedExecutor (`dacsac bench ros`, docs/benchmarks.md); both run one callback
+at a time, so a node's callbacks never race. The loop calls
+``spin_once`` with a timeout rather than ``spin()``: in rclpy 7.1.5 (the PyPI wheels)
+``EventsExecutor.spin()`` busy-waits without ever dispatching a callback, while ``spin_once`` works,
+and for SingleThreadedExecutor ``spin()`` is that same loop.
 """
 
 from __future__ import annotations
@@ -29,13 +33,15 @@ from rclpy.node import Node
 
 EXECUTOR_ENV = "DACSAC_EXECUTOR"
 EXECUTORS = ("single", "events")
+DEFAULT_EXECUTOR = "events"
+SPIN_TIMEOUT_S = 0.5  # how long one spin_once waits; bounds how late a shutdown is noticed
 
 
 def events_requested(events: bool | None = None) -> bool:
-    """``events`` if given, else DACSAC_EXECUTOR (single | events; unset = single)."""
+    """``events`` if given, else DACSAC_EXECUTOR (single | events; unset = DEFAULT_EXECUTOR)."""
     if events is not None:
         return bool(events)
-    choice = os.environ.get(EXECUTOR_ENV, "single").strip().lower() or "single"
+    choice = os.environ.get(EXECUTOR_ENV, "").strip().lower() or DEFAULT_EXECUTOR
     if choice not in EXECUTORS:
         raise ValueError(f"{EXECUTOR_ENV} must be one of {EXECUTORS}, got {choice!r}")
     return choice == "events"
@@ -63,15 +69,13 @@ def spin(node: Node, executor: Executor | None = None, logger: Any = None) -> No
     try:
         while _context_ok(node):
             try:
-                executor.spin()
+                executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
             except (KeyboardInterrupt, ExternalShutdownException):
                 break
             except Exception:  # a callback failed: log it and keep serving, never die on a message
                 if not _context_ok(node):
                     break  # shutting down (SIGINT/SIGTERM) while a callback ran
                 logger.error("callback raised; continuing:\n" + traceback.format_exc())
-            else:
-                break  # spin() returned: the context is shutting down
     finally:
         executor.remove_node(node)
         if own:

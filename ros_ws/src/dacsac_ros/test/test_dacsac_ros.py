@@ -146,6 +146,8 @@ def test_set_parameters_merges_coerces_and_validates() -> None:
 
 def test_events_requested_reads_the_environment(monkeypatch) -> None:
     monkeypatch.delenv(spin.EXECUTOR_ENV, raising=False)
+    assert spin.events_requested() is (spin.DEFAULT_EXECUTOR == "events")
+    monkeypatch.setenv(spin.EXECUTOR_ENV, "single")
     assert spin.events_requested() is False
     monkeypatch.setenv(spin.EXECUTOR_ENV, "events")
     assert spin.events_requested() is True
@@ -155,7 +157,8 @@ def test_events_requested_reads_the_environment(monkeypatch) -> None:
         spin.events_requested()
 
 
-def test_spin_survives_a_raising_callback_and_stops_on_shutdown(context) -> None:
+@pytest.mark.parametrize("events", [False, True], ids=["single", "events"])
+def test_spin_survives_a_raising_callback_and_stops_on_shutdown(context, events: bool) -> None:
     node = _node(context)
     calls: list[int] = []
 
@@ -170,11 +173,18 @@ def test_spin_survives_a_raising_callback_and_stops_on_shutdown(context) -> None
     logged: list[str] = []
     logger = SimpleNamespace(error=logged.append)
     done = threading.Event()
-    thread = threading.Thread(target=lambda: (spin.spin(node, logger=logger), done.set()), daemon=True)
+    executor = spin.make_executor(events, context=context)
+
+    def target() -> None:
+        spin.spin(node, executor, logger)
+        done.set()
+
+    thread = threading.Thread(target=target, daemon=True)
     thread.start()
     assert done.wait(10.0), "spin did not return after shutdown"
     assert len(calls) >= 4
     assert len(logged) == 1 and "bad message" in logged[0]
+    executor.shutdown()
     node.destroy_node()
 
 
@@ -194,3 +204,5 @@ def test_run_node_exit_codes() -> None:
     assert spin.run_node(good, "good_node", args=[], events=False, close=closed.append) == 0
     assert len(closed) == 1 and time.monotonic() - start < 10
     assert not rclpy.ok()
+    assert spin.run_node(good, "good_node", args=[], events=True, close=closed.append) == 0
+    assert len(closed) == 2

@@ -67,13 +67,21 @@ def quaternion_to_matrix(q: tuple[float, float, float, float]) -> np.ndarray:
     )
 
 
-def depth_image_msg(depth: np.ndarray, stamp: Time, frame_id: str = "camera_optical") -> Image:
-    """sensor_msgs/Image 32FC1 (metres) from a (H, W) or (1, H, W) float array."""
+def depth_image_msg(depth: np.ndarray, stamp: Time, frame_id: str = "camera_optical",
+                    reuse: Image | None = None) -> Image:
+    """sensor_msgs/Image 32FC1 (metres) from a (H, W) or (1, H, W) float array. ``reuse``: a message
+    this function made before; if its size and frame match, only its stamp and data are replaced
+    (publish serializes at once, so a publisher can hand the same object out every step)."""
     arr = np.ascontiguousarray(np.asarray(depth, dtype=np.float32).reshape(depth.shape[-2], depth.shape[-1]))
+    height, width = int(arr.shape[0]), int(arr.shape[1])
+    if reuse is not None and (reuse.height, reuse.width, reuse.header.frame_id) == (height, width, frame_id):
+        reuse.header.stamp = stamp
+        reuse.data = arr.tobytes()
+        return reuse
     msg = Image()
     msg.header.stamp = stamp
     msg.header.frame_id = frame_id
-    msg.height, msg.width = int(arr.shape[0]), int(arr.shape[1])
+    msg.height, msg.width = height, width
     msg.encoding = "32FC1"
     msg.is_bigendian = int(sys.byteorder == "big")
     msg.step = 4 * msg.width

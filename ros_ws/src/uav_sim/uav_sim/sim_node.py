@@ -2,11 +2,12 @@
 
 Topics (relative names, docs/architecture.md), all stamped with simulated time:
   pub  depth/image        sensor_msgs/Image 32FC1 metres, frame camera_optical        reliable, depth 10
-  pub  depth/camera_info  sensor_msgs/CameraInfo (pinhole K from hfov and size)       reliable, depth 10
+  pub  depth/camera_info  sensor_msgs/CameraInfo (pinhole K from hfov and size)       reliable, latched
+                          with the first observation, then every camera_info_period (0: every one)
   pub  odom               nav_msgs/Odometry odom -> base_link, twist in base_link      reliable, depth 10
   pub  step_info          dacsac_interfaces/StepInfo                                   reliable, depth 50
   pub  goal               geometry_msgs/PoseStamped in odom (safety-zone centre)       reliable, latched
-  pub  /clock             rosgraph_msgs/Clock (simulated time)                         default
+  pub  /clock             rosgraph_msgs/Clock (simulated time), only while subscribed   default
   sub  cmd_vel            geometry_msgs/TwistStamped (plain Twist with cmd_vel_stamped:=false)
   srv  reset              dacsac_interfaces/Reset
 
@@ -16,7 +17,7 @@ without use_sim_time) and advances by control_period per step; a reset advances 
 one more period, so every observation of a run has its own stamp (trainers pair messages by stamp).
 
 Modes:
-  lockstep  Observation t (depth, camera_info, odom, step_info with one stamp t) is published; the sim
+  lockstep  Observation t (depth, odom, step_info with one stamp t) is published; the sim
             advances exactly one control period when the cmd_vel stamped t arrives (any Twist, in
             plain-Twist mode) and publishes t+1. Commands with another stamp are ignored. If no
             answer arrives within `republish_timeout` (wall clock) the observation is published again
@@ -89,6 +90,10 @@ PARAMETERS: ParameterTable = {
     "start_time": (-1.0, "simulated time of the first observation (s); < 0: 1 s in lockstep, the wall-clock "
                    "time in realtime", float_range(-1.0, 1e10), True),
     "warn_period": (5.0, "seconds between repeats of one warning", float_range(0.0, 3600.0), False),
+    "camera_info_period": (1.0, "seconds (wall clock) between depth/camera_info messages; the intrinsics "
+                           "never change, so it is sent with the first observation and then at this "
+                           "rate for late joiners (also latched); 0 = with every observation",
+                           float_range(0.0, 3600.0), False),
 }
 
 
@@ -147,12 +152,14 @@ class SimNode(Node):
         self._reward = 0.0
         self._terminated = self._truncated = False
         self._last_publish = 0.0
+        self._last_camera_info = -math.inf
+        self._image_msg: Image | None = None  # reused: only stamp and data change between steps
         self._command = HOVER.copy()
         self._command_time = -math.inf
         self.steps_total = 0
 
         self.image_pub = self.create_publisher(Image, "depth/image", reliable_qos(10))
-        self.info_pub = self.create_publisher(CameraInfo, "depth/camera_info", reliable_qos(10))
+        self.info_pub = self.create_publisher(CameraInfo, "depth/camera_info", latched_qos())
         self.odom_pub = self.create_publisher(Odometry, "odom", reliable_qos(10))
         self.step_pub = self.create_publisher(StepInfo, "step_info", reliable_qos(50))
         self.goal_pub = self.create_publisher(PoseStamped, "goal", latched_qos())
@@ -206,19 +213,28 @@ class SimNode(Node):
         self._publish_observation()
 
     def _publish_observation(self) -> None:
+        """Observation of the current stamp: odom, step_info, then depth (depth last: a consumer that
+        acts on the image finds odometry and step_info of its stamp already sent). /clock goes out only
+        while someone subscribes (a use_sim_time node, a recorder); camera_info with the first
+        observation and then every camera_info_period (the intrinsics are fixed)."""
         stamp = self.stamp
         depth = self._obs["depth"] if isinstance(self._obs, dict) else self._obs
-        self.clock_pub.publish(ros_io.clock_msg(self._clock_ns))
-        cfg = self.env.config
-        self.info_pub.publish(ros_io.camera_info_msg(cfg.image_width, cfg.image_height, cfg.hfov_deg, stamp))
+        now = time.monotonic()
+        if self.clock_pub.get_subscription_count():
+            self.clock_pub.publish(ros_io.clock_msg(self._clock_ns))
+        if now - self._last_camera_info >= float(self.p["camera_info_period"]):
+            cfg = self.env.config
+            self.info_pub.publish(ros_io.camera_info_msg(cfg.image_width, cfg.image_height, cfg.hfov_deg,
+                                                         stamp))
+            self._last_camera_info = now
         self.odom_pub.publish(ros_io.odometry_msg(self.env.drone_state(), stamp))
         info = self._info
         self.step_pub.publish(ros_io.step_info_msg(
             stamp, self.episode_id, int(info.get("step", 0)), self._reward, self._terminated, self._truncated,
             info.get("outcome", "running"), float(info.get("distance_to_goal", 0.0))))
-        # depth last: a consumer that acts on the image finds odometry and step_info of its stamp already sent
-        self.image_pub.publish(ros_io.depth_image_msg(depth, stamp))
-        self._last_publish = time.monotonic()
+        self._image_msg = ros_io.depth_image_msg(depth, stamp, reuse=self._image_msg)
+        self.image_pub.publish(self._image_msg)
+        self._last_publish = now
 
     def _step(self, action: np.ndarray) -> None:
         self._obs, reward, self._terminated, self._truncated, self._info = self.env.step(action)
