@@ -28,5 +28,6 @@ setup(
     entry_points={"console_scripts": [
         "trainer_node = dacsac_trainer.trainer_node:main",
         "dacsac = dacsac_trainer.cli:main",
+        "bag_recorder = dacsac_trainer.bags.recorder:node_main",
     ]},
 )

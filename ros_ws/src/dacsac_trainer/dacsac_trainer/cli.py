@@ -18,6 +18,10 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("eval", "dacsac_trainer.evaluate", "fly a checkpoint deterministically and report success rates"),
     ("info", "dacsac_trainer.info", "show versions, paths and the ROS discovery setting"),
     ("ros-train", "dacsac_trainer.launcher", "train over the ROS 2 nodes (sim, policy, trainer processes)"),
+    ("record", "dacsac_trainer.bags.recorder", "record the dacsac topics into a rosbag2 (MCAP) bag"),
+    ("collect", "dacsac_trainer.bags.collect", "fly N episodes (trained, noisy or random) and record a bag"),
+    ("train-offline", "dacsac_trainer.bags.offline", "train DAC-SAC from recorded bags alone (SAC + BC)"),
+    ("bag", "dacsac_trainer.bags.tools", "bag info | reindex | export: what a bag holds, repair, arrays"),
 ]
 
 BENCH_COMMANDS: list[tuple[str, str, str]] = [

@@ -1,0 +1,429 @@
+"""``dacsac collect``: fly N episodes with a trained, noisy or random policy over the ROS 2 nodes and record
+them into a rosbag2 (MCAP) bag, the raw material of offline training (docs/offline.md).
+
+Processes, started and stopped by ``dacsac_trainer.launcher.supervise`` like ``dacsac ros-train``'s:
+the recorder (``bag_recorder``), and per simulator namespace ``/simK`` a ``sim_node`` and, with
+``--policy CKPT``, a ``policy_node`` loading the checkpoint whose output is remapped to
+``policy/cmd_vel``. This process is the trainer-free episode driver: it calls each simulator's ``reset``
+when an episode has ended (until N episodes have ended in all), and publishes ``cmd_vel`` (stamped
+with the observation it answers, as the policy does) for every step:
+
+- ``--policy CKPT``: the policy's command, plus ``--noise STD`` Gaussian noise in normalised action
+  units (clipped to the bounds); ``--stochastic`` makes the policy node sample (``deterministic:=false``);
+- ``--policy random``, and a ``--random-share`` of the episodes with a checkpoint: uniform random actions.
+
+The bag then holds exactly what a trainer would see (the recorded ``cmd_vel`` is the applied command).
+Logs go to ``BAG.logs/``; ``BAG.logs/collect.json`` lists every episode (namespace, id, mode, steps,
+outcome, reward).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dacsac_trainer.bags.recorder import RECORDER_PREFIX
+from dacsac_trainer.bags.writer import COMPRESSIONS
+from dacsac_trainer.launcher.config import ProcessSpec, load_stack_yaml, sim_parameters_from_train_config
+from dacsac_trainer.launcher.supervise import Supervisor, child_environment
+from dacsac_trainer.learner import DEFAULT_ACTION_HIGH, DEFAULT_ACTION_LOW
+
+NS = 1_000_000_000
+DEFAULT_STACK = Path(__file__).resolve().parents[2] / "config" / "make_train.yaml"
+
+
+@dataclass
+class SimDriver:
+    """What the driver knows about one simulator."""
+
+    ns: str
+    episode_id: int | None = None  # the episode it started and waits to end
+    mode: str = "policy"
+    steps: int = 0
+    reward: float = 0.0
+    reset_pending: bool = False
+    answered: dict[int, tuple[float, float]] = field(default_factory=dict)  # stamp -> command sent
+    seen: set[int] = field(default_factory=set)  # stamps of step_info already counted
+    early: dict[int, tuple[float, float]] = field(default_factory=dict)  # commands before the reset answer
+    early_stamps: dict[int, tuple[Any]] = field(default_factory=dict)
+    finished: bool = False
+
+
+def recorder_spec(
+    bag: Path,
+    namespaces: list[str],
+    max_file_mb: float = 0.0,
+    compression: str = "none",
+    weights: str = "marker",
+) -> ProcessSpec:
+    """The ``bag_recorder`` process (``ros-train --record`` and ``collect``)."""
+    return ProcessSpec(
+        "recorder",
+        "dacsac_trainer",
+        "bag_recorder",
+        parameters={
+            "out": str(Path(bag).resolve()),
+            "namespaces": list(namespaces),
+            "max_file_bytes": int(max_file_mb * 1e6),
+            "compression": compression,
+            "weights": weights,
+        },
+        stop_grace_s=20.0,
+    )
+
+
+class Collector:
+    """The rclpy side: reset clients, command relay, step_info bookkeeping for every namespace."""
+
+    def __init__(
+        self,
+        node: Any,
+        namespaces: list[str],
+        episodes: int,
+        relay: bool,
+        noise: float,
+        random_share: float,
+        seed: int,
+        world: str,
+        order: str,
+    ) -> None:
+        from dacsac_interfaces.msg import StepInfo
+        from dacsac_interfaces.srv import Reset
+        from geometry_msgs.msg import TwistStamped
+        from rclpy.qos import QoSProfile, QoSReliabilityPolicy
+
+        self.node, self.episodes, self.relay, self.noise = node, int(episodes), relay, float(noise)
+        self.random_share = float(random_share)
+        self.rng = np.random.default_rng(seed)
+        self.world, self.order = world, order
+        self.low = np.asarray(DEFAULT_ACTION_LOW, np.float64)
+        self.high = np.asarray(DEFAULT_ACTION_HIGH, np.float64)
+        self.twist_t = TwistStamped
+        self.reset_t = Reset
+        self.started = 0
+        self.done: list[dict[str, Any]] = []
+        self.first_seed = seed
+        qos = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
+        self.sims: dict[str, SimDriver] = {}
+        self.pubs: dict[str, Any] = {}
+        self.clients: dict[str, Any] = {}
+        for k, ns in enumerate(namespaces):
+            d = self.sims[ns] = SimDriver(ns)
+            self.pubs[ns] = node.create_publisher(TwistStamped, f"/{ns}/cmd_vel", 10)
+            self.clients[ns] = node.create_client(Reset, f"/{ns}/reset")
+            node.create_subscription(StepInfo, f"/{ns}/step_info", lambda m, d=d: self._on_step(d, m), qos)
+            if relay:
+                node.create_subscription(
+                    TwistStamped, f"/{ns}/policy/cmd_vel", lambda m, d=d: self._on_policy(d, m), qos
+                )
+            d.seed = seed + 1000 * k  # type: ignore[attr-defined]
+
+    # ---------------------------------------------------------------------------------- resets
+    def ready(self) -> bool:
+        return all(c.service_is_ready() for c in self.clients.values())
+
+    def start_next(self, d: SimDriver) -> None:
+        if self.started >= self.episodes:
+            d.finished = True
+            return
+        self.started += 1
+        d.reset_pending = True
+        d.mode = "random" if (not self.relay or self.rng.random() < self.random_share) else "policy"
+        req = self.reset_t.Request(world=self.world, obstacle_order=self.order, seed=-1)
+        if getattr(d, "seed", None) is not None:
+            req.seed, d.seed = int(d.seed), None  # type: ignore[attr-defined]
+        fut = self.clients[d.ns].call_async(req)
+        fut.add_done_callback(lambda f, d=d: self._reset_done(d, f))
+
+    def _reset_done(self, d: SimDriver, fut: Any) -> None:
+        d.reset_pending = False
+        res = fut.result()
+        if res is None or not res.accepted:
+            self.node.get_logger().error(f"[{d.ns}] reset refused: {getattr(res, 'message', '')}")
+            self.started -= 1
+            self.start_next(d)
+            return
+        if d.episode_id != int(res.episode_id):
+            self._begin(d, int(res.episode_id))
+
+    def _begin(self, d: SimDriver, episode_id: int) -> None:
+        d.episode_id, d.steps, d.reward, d.answered, d.seen = episode_id, 0, 0.0, {}, set()
+        for stamp, cmd in d.early.items():  # the policy answered step 0 before we knew the episode
+            d.answered[stamp] = cmd
+            self._send(d, *d.early_stamps[stamp], *cmd)
+        d.early, d.early_stamps = {}, {}
+
+    # -------------------------------------------------------------------------------- commands
+    def _send(self, d: SimDriver, stamp: Any, v: float, w: float) -> None:
+        msg = self.twist_t()
+        msg.header.stamp = stamp
+        msg.header.frame_id = "base_link"
+        msg.twist.linear.x, msg.twist.angular.z = float(v), float(w)
+        self.pubs[d.ns].publish(msg)
+
+    def _on_step(self, d: SimDriver, msg: Any) -> None:
+        if d.episode_id is None and d.reset_pending and int(msg.step) == 0:
+            self._begin(d, int(msg.episode_id))  # step 0 came before the reset's answer
+        if d.episode_id is None or int(msg.episode_id) != d.episode_id:
+            return
+        key = int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
+        new = key not in d.seen
+        if new:  # the simulator republishes an unanswered observation with its stamp
+            d.seen.add(key)
+            d.reward += float(msg.reward)
+            d.steps = int(msg.step)
+        if msg.terminated or msg.truncated:
+            if new:
+                self.done.append(
+                    {
+                        "ns": d.ns,
+                        "episode_id": d.episode_id,
+                        "mode": d.mode,
+                        "steps": d.steps,
+                        "outcome": int(msg.outcome),
+                        "reward": round(d.reward, 4),
+                    }
+                )
+                d.episode_id = None
+                self.start_next(d)
+            return
+        if d.mode == "random":
+            if key not in d.answered:
+                d.answered[key] = tuple(float(x) for x in self.rng.uniform(self.low, self.high))
+            self._send(d, msg.header.stamp, *d.answered[key])
+
+    def _on_policy(self, d: SimDriver, msg: Any) -> None:
+        if d.mode != "policy" or (d.episode_id is None and not d.reset_pending):
+            return
+        key = int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
+        v, w = float(msg.twist.linear.x), float(msg.twist.angular.z)
+        if v == 0.0 and w == 0.0:
+            return  # the policy has no action (no weights yet, bad image): the simulator republishes
+        if d.episode_id is None:  # the answer to step 0 before the reset's answer: keep it for then
+            d.early[key] = (v, w)
+            d.early_stamps[key] = (msg.header.stamp,)
+            return
+        prev = d.answered.get(key)
+        if prev is not None:
+            v, w = prev  # a republished observation gets the same command
+        elif self.noise > 0:
+            a = np.array([v, w])
+            half = (self.high - self.low) / 2
+            a = np.clip(a + self.rng.normal(0.0, self.noise, 2) * half, self.low, self.high)
+            v, w = float(a[0]), float(a[1])
+        d.answered[key] = (v, w)
+        self._send(d, msg.header.stamp, v, w)
+
+    @property
+    def all_done(self) -> bool:
+        return len(self.done) >= self.episodes
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--policy", required=True, help="checkpoint (.pt / .safetensors) or 'random'")
+    parser.add_argument("--bag", type=Path, required=True, help="bag folder to create")
+    parser.add_argument("--episodes", type=int, default=20, help="episodes to fly in all (default 20)")
+    parser.add_argument("--world", default="env1", help="world of every episode (default env1)")
+    parser.add_argument("--order", default="", help="obstacle order")
+    parser.add_argument("--num-sims", type=int, default=1, help="simulators /sim0../simK-1")
+    parser.add_argument(
+        "--noise",
+        type=float,
+        default=0.0,
+        help="Gaussian action noise, std in normalised units (fraction of half the range)",
+    )
+    parser.add_argument(
+        "--stochastic", action="store_true", help="policy node samples (deterministic:=false)"
+    )
+    parser.add_argument(
+        "--random-share",
+        type=float,
+        default=0.0,
+        help="share of episodes flown with uniform random actions (with a checkpoint)",
+    )
+    parser.add_argument(
+        "--config",
+        type=Path,
+        default=DEFAULT_STACK,
+        help="stack YAML for the node parameters (default make_train.yaml)",
+    )
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--max-file-mb", type=float, default=0.0, help="split bag files at this size")
+    parser.add_argument("--compression", choices=COMPRESSIONS, default="none")
+    parser.add_argument("--max-wall-s", type=float, default=0.0, help="stop after this long (0 = no limit)")
+    parser.add_argument("--startup-timeout", type=float, default=60.0)
+    parser.add_argument("-v", "--verbose", action="store_true", help="echo the nodes' output")
+
+
+def main(args: argparse.Namespace) -> int:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    bag: Path = args.bag
+    if bag.exists():
+        print(f"collect: {bag} exists already; not overwriting", file=sys.stderr)
+        return 2
+    random_policy = args.policy == "random"
+    if not random_policy and not Path(args.policy).is_file():
+        print(f"collect: checkpoint {args.policy} not found", file=sys.stderr)
+        return 2
+    namespaces = [f"sim{k}" for k in range(max(1, args.num_sims))]
+    config = args.config.resolve()
+    stack = load_stack_yaml(config)
+    sim_extra = sim_parameters_from_train_config(
+        stack.get("train_config", "") and str(config.parent / stack["train_config"])
+    )
+    logs = bag.with_name(bag.name + ".logs")
+    env = child_environment()
+    ready = threading.Event()
+    closed: dict[str, Any] = {}
+
+    def on_line(child: Any, line: str) -> None:
+        if child.spec.name == "recorder" and line.startswith(RECORDER_PREFIX):
+            data = json.loads(line[len(RECORDER_PREFIX) :])
+            if data.get("event") == "ready":
+                ready.set()
+            elif data.get("event") == "closed":
+                closed.update(data)
+
+    sup = Supervisor(logs, env, echo=sys.stderr if args.verbose else None, on_line=on_line)
+    stop = {"sig": None}
+
+    def handle(signum: int, _frame: Any) -> None:
+        stop["sig"] = signum
+
+    old = {s: signal.signal(s, handle) for s in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("collector")
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    started = time.monotonic()
+    reason, code = "done", 0
+    col = None
+    try:
+        recorder = sup.start(recorder_spec(bag, namespaces, args.max_file_mb, args.compression))
+        deadline = time.monotonic() + args.startup_timeout
+        while not ready.is_set():
+            if recorder.poll() is not None or time.monotonic() > deadline or stop["sig"]:
+                raise RuntimeError("the recorder did not start:\n" + "\n".join(recorder.tail[-10:]))
+            time.sleep(0.05)
+        col = Collector(
+            node,
+            namespaces,
+            args.episodes,
+            relay=not random_policy,
+            noise=args.noise,
+            random_share=args.random_share,
+            seed=args.seed,
+            world=args.world,
+            order=args.order,
+        )
+        for k, ns in enumerate(namespaces):
+            sup.start(
+                ProcessSpec(
+                    f"sim{k}",
+                    "uav_sim",
+                    "sim_node",
+                    namespace=ns,
+                    params_files=[config],
+                    parameters={
+                        "world": args.world,
+                        "seed": args.seed + 1000 * k,
+                        **sim_extra,
+                        "auto_reset": False,
+                    },
+                )
+            )
+            if not random_policy:
+                sup.start(
+                    ProcessSpec(
+                        f"policy{k}",
+                        "dacsac_policy",
+                        "policy_node",
+                        namespace=ns,
+                        params_files=[config],
+                        remaps={"cmd_vel": "policy/cmd_vel"},
+                        parameters={
+                            "checkpoint": str(Path(args.policy).resolve()),
+                            "deterministic": not args.stochastic,
+                            "seed": args.seed + 1000 * k + 1,
+                        },
+                    )
+                )
+        while not col.ready():
+            if time.monotonic() > deadline or stop["sig"]:
+                raise RuntimeError("the simulators' reset services did not come up")
+            executor.spin_once(timeout_sec=0.05)
+        time.sleep(1.0)  # let the recorder's subscriptions match the new publishers
+        for d in col.sims.values():
+            col.start_next(d)
+        last = time.monotonic()
+        while not col.all_done:
+            if stop["sig"]:
+                reason, code = f"stopped by {signal.Signals(stop['sig']).name}", 130
+                break
+            if args.max_wall_s and time.monotonic() - started > args.max_wall_s:
+                reason, code = "wall-clock limit", 1
+                break
+            dead = sup.exited()
+            if dead:
+                reason, code = f"{dead[0].spec.name} exited (code {dead[0].poll()})", 1
+                print("\n".join(dead[0].tail[-15:]), file=sys.stderr)
+                break
+            executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() - last > 10:
+                last = time.monotonic()
+                print(f"collect: {len(col.done)}/{args.episodes} episodes", file=sys.stderr, flush=True)
+        # let the last messages reach the recorder, then stop it first: it closes the bag
+        t_end = time.monotonic() + 1.0
+        while time.monotonic() < t_end:
+            executor.spin_once(timeout_sec=0.05)
+    except RuntimeError as exc:
+        reason, code = str(exc), 1
+    finally:
+        rec = [c for c in sup.children if c.spec.name == "recorder"]
+        sup.stop(rec)
+        sup.stop([c for c in sup.children if c.spec.name != "recorder"])
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+        for s, h in old.items():
+            signal.signal(s, h)
+    episodes = col.done if col is not None else []
+    outcomes = {0: "running", 1: "collision", 2: "arrived", 3: "height_overrun", 4: "max_steps"}
+    for e in episodes:
+        e["outcome"] = outcomes.get(e["outcome"], str(e["outcome"]))
+    summary = {
+        "bag": str(bag),
+        "reason": reason,
+        "wall_s": round(time.monotonic() - started, 1),
+        "episodes": len(episodes),
+        "successes": sum(e["outcome"] == "arrived" for e in episodes),
+        "policy": args.policy,
+        "noise": args.noise,
+        "stochastic": args.stochastic,
+        "random_share": args.random_share,
+        "recorder": closed,
+        "episode_list": episodes,
+    }
+    logs.mkdir(parents=True, exist_ok=True)
+    (logs / "collect.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(
+        f"collect: {reason}: {len(episodes)} episodes ({summary['successes']} arrived) into {bag} "
+        f"in {summary['wall_s']:.0f} s",
+        file=sys.stderr,
+    )
+    if not closed:
+        print("collect: the recorder did not report a clean close (see the logs)", file=sys.stderr)
+        code = code or 1
+    return code
