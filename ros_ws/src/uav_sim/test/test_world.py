@@ -124,3 +124,56 @@ def test_wall_boxes_cover_everything_but_the_openings():
     assert len(w.boxes) == 4  # left, right, below and above the window
     area = sum((b.y_max - b.y_min) * (b.z_max - b.z_min) for b in w.boxes)
     assert area == pytest.approx(10.0 * 5.0 - 2.0 * 1.0)
+
+
+def _closed_env1(wall_x: float = 30.0) -> dict:
+    d = world_to_dict(load_world("env1"))
+    d["walls"] = [{"id": 7, "x": wall_x, "openings": [{"y_min": -5.0, "y_max": -4.8}]}]  # 0.2 m: too narrow
+    return d
+
+
+def test_a_world_without_a_free_path_is_rejected_naming_the_wall(tmp_path):
+    path = _write(tmp_path, _closed_env1())
+    with pytest.raises(WorldError) as exc:
+        load_world(path)
+    text = str(exc.value)
+    assert path in text and "no free path" in text, text
+    assert text.split("closed by ")[1].split(";")[0] == "wall 7 (x = 30.00 m)", text  # not the cylinders
+
+
+def test_cylinders_that_close_a_gap_are_named(tmp_path):
+    d = world_to_dict(load_world("env1"))
+    d["cylinders"] = [{"id": 40 + i, "x": 30.0, "y": -4.5 + i, "radius": 0.5} for i in range(10)]  # a fence
+    with pytest.raises(WorldError) as exc:
+        load_world(_write(tmp_path, d))
+    named = str(exc.value).split("closed by ")[1].split(";")[0]
+    assert named.startswith("cylinder 4") and "wall" not in named, named
+
+
+def test_closed_worlds_load_with_the_flag_or_the_yaml_field(tmp_path):
+    path = _write(tmp_path, _closed_env1())
+    assert len(load_world(path, check_path=False).walls) == 1
+    d = _closed_env1()
+    d["check_path"] = False
+    assert len(load_world(_write(tmp_path, d)).walls) == 1
+    d["check_path"] = "no"
+    with pytest.raises(WorldError, match="field 'check_path'"):
+        load_world(_write(tmp_path, d))
+
+
+def test_oversized_binary_and_non_regular_world_files_are_refused_unparsed(tmp_path):
+    big = tmp_path / "big.yaml"
+    big.write_text("# " + "x" * 100 + "\n" + yaml.safe_dump(world_to_dict(load_world("env1"))))
+    with pytest.raises(WorldError, match="bytes, more than the 64"):
+        load_world(str(big), max_bytes=64)
+    binary = tmp_path / "b.yaml"
+    binary.write_bytes(b"\x7fELF\x00\x01\x02" * 10)
+    with pytest.raises(WorldError, match="binary data"):
+        load_world(str(binary))
+    latin = tmp_path / "l.yaml"
+    latin.write_bytes(b"name: caf\xe9\n")
+    with pytest.raises(WorldError, match="not UTF-8"):
+        load_world(str(latin))
+    (tmp_path / "dir.yaml").mkdir()
+    with pytest.raises(WorldError, match="no such world file"):
+        load_world(str(tmp_path / "dir.yaml"))

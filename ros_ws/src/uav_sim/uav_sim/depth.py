@@ -18,72 +18,21 @@ a slower per-pixel path.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from uav_sim.camera import CameraConfig, camera_positions
 from uav_sim.geometry import world_arrays
-from uav_sim.world import World
+from uav_sim.model import World
+
+__all__ = ["AnalyticDepthCamera", "CameraConfig", "DepthCamera", "DepthNoise", "camera_positions",
+           "make_camera"]
+DEFAULT_CAMERA = CameraConfig()  # frozen: safe as a shared default
 
 _EPS = 1e-12
-
-
-@dataclass(frozen=True)
-class CameraConfig:
-    """Depth camera intrinsics and mounting.
-
-    width, height: pixels. hfov_deg: horizontal field of view (deg). max_range: far plane (m).
-    near: near plane (m). forward_offset / up_offset: camera position relative to the drone centre (m),
-    along the body x axis and world z.
-    """
-
-    width: int = 64
-    height: int = 64
-    hfov_deg: float = 90.0
-    max_range: float = 20.0
-    near: float = 0.05
-    forward_offset: float = 0.0
-    up_offset: float = 0.0
-
-    @property
-    def tan_half_h(self) -> float:
-        return math.tan(math.radians(self.hfov_deg) / 2.0)
-
-    @property
-    def tan_half_v(self) -> float:
-        return self.tan_half_h * self.height / self.width
-
-    @property
-    def vfov_deg(self) -> float:
-        return math.degrees(2.0 * math.atan(self.tan_half_v))
-
-    def column_slopes(self) -> NDArray[np.float64]:
-        """(W,) rightward ray slope per column (TinyRenderer corner sampling)."""
-        j = np.arange(self.width, dtype=np.float64)
-        return (-1.0 + 2.0 * j / self.width) * self.tan_half_h
-
-    def row_slopes(self) -> NDArray[np.float64]:
-        """(H,) upward ray slope per row (TinyRenderer corner sampling)."""
-        i = np.arange(self.height, dtype=np.float64)
-        return (1.0 - 2.0 * (i + 1.0) / self.height) * self.tan_half_v
-
-
-def camera_positions(
-    cfg: CameraConfig, pos: NDArray[np.float64], yaw: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """Camera centres (B, 3) for drone centres pos (B, 3) and yaws (B,)."""
-    off = np.stack(
-        [
-            cfg.forward_offset * np.cos(yaw),
-            cfg.forward_offset * np.sin(yaw),
-            np.full_like(yaw, cfg.up_offset),
-        ],
-        1,
-    )
-    return pos + off
 
 
 class DepthCamera(Protocol):
@@ -103,7 +52,7 @@ class DepthCamera(Protocol):
 class AnalyticDepthCamera:
     """Vectorized NumPy ray caster over a World's primitives (level camera)."""
 
-    def __init__(self, world: World, config: CameraConfig = CameraConfig()) -> None:
+    def __init__(self, world: World, config: CameraConfig = DEFAULT_CAMERA) -> None:
         self.config = config
         self.set_world(world)
         self._a = config.column_slopes()
@@ -308,7 +257,7 @@ class DepthNoise:
         return np.where(drop, np.float32(self.dropout_value), noisy).astype(np.float32)
 
 
-def make_camera(kind: str, world: World, config: CameraConfig = CameraConfig(), scene=None) -> DepthCamera:
+def make_camera(kind: str, world: World, config: CameraConfig = DEFAULT_CAMERA, scene=None) -> DepthCamera:
     """A depth camera backend: 'analytic' (NumPy) or 'pybullet' (TinyRenderer; needs or builds a Scene)."""
     if kind == "analytic":
         return AnalyticDepthCamera(world, config)

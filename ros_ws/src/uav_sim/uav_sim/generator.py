@@ -1,21 +1,22 @@
 """Seeded random corridor worlds that are only returned when they are solvable at the drone's size.
 
-Solvability: a 2D occupancy grid of the flight plane (z = start altitude) is marked blocked where the
-drone sphere (radius + margin) would touch a solid (geometry.clearance), and a breadth-first search
-must connect the start cell with a cell inside the safety-zone footprint. `free_path()` is also used by
-the tests to prove the shipped worlds solvable.
+Solvability is uav_sim.paths.free_path (occupancy grid of the flight plane + breadth-first search),
+the same check uav_sim.world.load_world runs on world files; `free_path` and `occupancy_grid` are
+re-exported here for the callers that know them from this module.
 """
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
 from uav_sim.geometry import clearance
-from uav_sim.world import World, WorldError, world_from_dict
+from uav_sim.model import World, WorldError
+from uav_sim.paths import free_path, occupancy_grid
+from uav_sim.worldfile import world_from_dict
+
+__all__ = ["GeneratorConfig", "free_path", "generate_world", "occupancy_grid", "straight_line_free"]
 
 
 @dataclass(frozen=True)
@@ -40,55 +41,6 @@ class GeneratorConfig:
     grid_resolution: float = 0.1
     grid_margin: float = 0.05
     max_attempts: int = 200
-
-
-def occupancy_grid(world: World, resolution: float = 0.1, margin: float = 0.05, z: float | None = None):
-    """Blocked cells of the flight plane: (grid (nx, ny) bool, xs (nx,), ys (ny,)) of cell centres."""
-    c = world.corridor
-    xs = np.arange(resolution / 2, c.length, resolution)
-    ys = np.arange(-c.width / 2 + resolution / 2, c.width / 2, resolution)
-    gx, gy = np.meshgrid(xs, ys, indexing="ij")
-    zz = np.full(gx.size, world.start.z if z is None else z)
-    cl = clearance(world, np.column_stack([gx.ravel(), gy.ravel(), zz]))
-    return (cl < world.drone_radius + margin).reshape(gx.shape), xs, ys
-
-
-def free_path(world: World, resolution: float = 0.1, margin: float = 0.05) -> NDArray[np.float64] | None:
-    """A collision-free 8-connected grid path (N, 2) of xy points (m) from start to safety zone, or None."""
-    blocked, xs, ys = occupancy_grid(world, resolution, margin)
-    nx, ny = blocked.shape
-    si = int(np.clip(np.searchsorted(xs, world.start.x), 0, nx - 1))
-    sj = int(np.clip(np.searchsorted(ys, world.start.y), 0, ny - 1))
-    if blocked[si, sj]:
-        return None
-    z = world.safety_zone
-    goal = np.zeros_like(blocked)
-    goal[np.ix_((xs >= z.x_min) & (xs <= z.x_max), (ys >= z.y_min) & (ys <= z.y_max))] = True
-    goal &= ~blocked
-    parent = np.full(blocked.shape, -1, dtype=np.int64)
-    parent[si, sj] = si * ny + sj
-    queue = deque([(si, sj)])
-    moves = [(1, 0), (0, 1), (0, -1), (-1, 0), (1, 1), (1, -1), (-1, 1), (-1, -1)]
-    while queue:
-        i, j = queue.popleft()
-        if goal[i, j]:
-            path = []
-            k = i * ny + j
-            while True:
-                a, b = divmod(k, ny)
-                path.append((xs[a], ys[b]))
-                if k == parent[a, b]:
-                    break
-                k = parent[a, b]
-            return np.array(path[::-1])
-        for di, dj in moves:
-            a, b = i + di, j + dj
-            if 0 <= a < nx and 0 <= b < ny and parent[a, b] < 0 and not blocked[a, b]:
-                if di and dj and (blocked[i + di, j] or blocked[i, j + dj]):
-                    continue  # no corner cutting
-                parent[a, b] = i * ny + j
-                queue.append((a, b))
-    return None
 
 
 def straight_line_free(world: World, y: float) -> bool:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from uav_sim.world import World
+from uav_sim.model import World
 
 
 @dataclass(frozen=True)
@@ -43,17 +43,18 @@ def world_arrays(world: World) -> WorldArrays:
     return arrays
 
 
-def clearance(world: World, points: ArrayLike) -> NDArray[np.float64]:
-    """Distance (m) from each point (M, 3) to the nearest solid surface; negative inside a solid.
-
-    A sphere of radius r centred at the point touches something iff clearance < r.
-    """
+def solid_distances(world: World, points: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                                                 NDArray[np.float64]]:
+    """Signed distances (m) of points (M, 3) to each kind of solid: (shell (M,), cylinders (M, K),
+    boxes (M, B)) in the order of world.cylinders / world.boxes; negative inside a solid."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     a = world_arrays(world)
     length, width, height = a.dims
     x, y, z = p[:, 0], p[:, 1], p[:, 2]
     half = width / 2.0
-    d = np.minimum.reduce([x, length - x, y + half, half - y, z, height - z])
+    shell = np.minimum.reduce([x, length - x, y + half, half - y, z, height - z])
+    cyl = np.empty((len(p), 0))
+    box = np.empty((len(p), 0))
     if len(a.cyl):
         dx = x[:, None] - a.cyl[None, :, 0]
         dy = y[:, None] - a.cyl[None, :, 1]
@@ -61,7 +62,7 @@ def clearance(world: World, points: ArrayLike) -> NDArray[np.float64]:
         dz = z[:, None] - a.cyl[None, :, 3]
         outside = np.hypot(np.maximum(dr, 0.0), np.maximum(dz, 0.0))
         inside = np.minimum(np.maximum(dr, dz), 0.0)
-        d = np.minimum(d, (outside + inside).min(axis=1))
+        cyl = outside + inside
     if len(a.box):
         centre = np.stack(
             [a.box[:, 0] + a.box[:, 1], a.box[:, 2] + a.box[:, 3], a.box[:, 4] + a.box[:, 5]], 1
@@ -72,7 +73,21 @@ def clearance(world: World, points: ArrayLike) -> NDArray[np.float64]:
         q = np.abs(p[:, None, :] - centre[None] / 2.0) - half_ext[None] / 2.0
         outside = np.linalg.norm(np.maximum(q, 0.0), axis=2)
         inside = np.minimum(q.max(axis=2), 0.0)
-        d = np.minimum(d, (outside + inside).min(axis=1))
+        box = outside + inside
+    return shell, cyl, box
+
+
+def clearance(world: World, points: ArrayLike) -> NDArray[np.float64]:
+    """Distance (m) from each point (M, 3) to the nearest solid surface; negative inside a solid.
+
+    A sphere of radius r centred at the point touches something iff clearance < r.
+    """
+    shell, cyl, box = solid_distances(world, points)
+    d = shell
+    if cyl.shape[1]:
+        d = np.minimum(d, cyl.min(axis=1))
+    if box.shape[1]:
+        d = np.minimum(d, box.min(axis=1))
     return d
 
 

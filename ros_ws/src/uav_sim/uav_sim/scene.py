@@ -24,8 +24,8 @@ import pybullet as pb
 from numpy.typing import ArrayLike, NDArray
 from pybullet_utils.bullet_client import BulletClient
 
-from uav_sim.depth import CameraConfig, camera_positions
-from uav_sim.world import World
+from uav_sim.camera import CameraConfig, camera_positions
+from uav_sim.model import World
 
 _SHELL = 0.5  # thickness (m) of the corridor's floor, ceiling and walls
 # Sides of the rendered cylinder prism. PyBullet's own GEOM_CYLINDER visual is coarse (a 0.5 m

@@ -1,241 +1,53 @@
-"""Corridor worlds: dataclasses, YAML loading and validation.
+"""Corridor worlds: the public entry point (``load_world``) and the names callers import.
 
-Frame: world frame ``odom`` (docs/architecture.md). x runs along the corridor from the start end
-(x = 0) to the far end (x = length), y across it (y = 0 on the centre line, +y to the left when
-looking down +x), z up from the floor (z = 0). All lengths in metres, yaw in radians
-(counter-clockwise from +x). The YAML format is documented in docs/worlds.md.
+The world modules import one way (model <- geometry <- worldfile, paths <- generator <- world), so
+none of them needs a function-level import of another:
+
+  model      the frozen dataclasses (World, Wall, Cylinder, ...) and WorldError
+  geometry   clearance of points to the solids
+  worldfile  YAML mapping <-> World with field-by-field validation (world_from_dict, world_to_dict)
+  paths      free path at the drone's size (occupancy grid + BFS), naming what blocks it
+  generator  seeded random solvable worlds
+  world      load_world: shipped name, random[:seed] or YAML file; reads at most MAX_WORLD_BYTES
+
+The YAML format is documented in docs/worlds.md.
 """
 
 from __future__ import annotations
 
-import itertools
-import math
-from dataclasses import dataclass, field, replace
+import os
 from pathlib import Path
-from typing import Any
 
 import yaml
 
+from uav_sim.generator import GeneratorConfig, generate_world
+from uav_sim.model import (
+    AltitudeLimits,
+    Box,
+    Corridor,
+    Cylinder,
+    Opening,
+    Pose,
+    SafetyZone,
+    Wall,
+    World,
+    WorldError,
+    wall_boxes,
+)
+from uav_sim.paths import check_free_path
+from uav_sim.worldfile import world_from_dict, world_to_dict
+
+__all__ = [
+    "MAX_WORLD_BYTES", "SHIPPED_WORLDS", "WORLDS_DIR", "AltitudeLimits", "Box", "Corridor", "Cylinder",
+    "Opening", "Pose", "SafetyZone", "Wall", "World", "WorldError", "load_world", "wall_boxes",
+    "world_from_dict", "world_to_dict",
+]
+
 WORLDS_DIR = Path(__file__).resolve().parent / "worlds"
 SHIPPED_WORLDS = ("env1", "env2", "env3")
-
-
-class WorldError(ValueError):
-    """A world could not be loaded: the message names the file and the offending field."""
-
-
-@dataclass(frozen=True)
-class Corridor:
-    """The closed corridor box, x in [0, length], y in [-width/2, width/2], z in [0, height] (m)."""
-
-    length: float = 55.0
-    width: float = 10.0
-    height: float = 5.0
-
-
-@dataclass(frozen=True)
-class Cylinder:
-    """A vertical cylinder standing on the floor: axis at (x, y), z in [0, height] (m)."""
-
-    x: float
-    y: float
-    radius: float = 0.5
-    height: float = 5.0
-    id: int = 0
-
-
-@dataclass(frozen=True)
-class Opening:
-    """A rectangular hole in a wall, in the wall plane: y in [y_min, y_max], z in [z_min, z_max] (m)."""
-
-    y_min: float
-    y_max: float
-    z_min: float = 0.0
-    z_max: float = math.inf
-
-
-@dataclass(frozen=True)
-class Wall:
-    """A wall across the whole corridor at x (its mid-plane), `thickness` along x, with openings.
-
-    `height` is the wall height from the floor (default: the corridor height).
-    """
-
-    x: float
-    openings: tuple[Opening, ...]
-    thickness: float = 0.2
-    height: float = math.inf
-    id: int = 0
-
-
-@dataclass(frozen=True)
-class Box:
-    """An axis-aligned solid box (m): the pieces a wall decomposes into once openings are cut out."""
-
-    x_min: float
-    x_max: float
-    y_min: float
-    y_max: float
-    z_min: float
-    z_max: float
-
-
-@dataclass(frozen=True)
-class Pose:
-    """Start pose: position (m) and yaw (rad, CCW from +x)."""
-
-    x: float
-    y: float
-    z: float
-    yaw: float = 0.0
-
-
-@dataclass(frozen=True)
-class SafetyZone:
-    """Safety-zone footprint (m): arrival = drone centre with x, y inside this rectangle."""
-
-    x_min: float
-    x_max: float
-    y_min: float
-    y_max: float
-
-    @property
-    def centre(self) -> tuple[float, float]:
-        return (0.5 * (self.x_min + self.x_max), 0.5 * (self.y_min + self.y_max))
-
-    def contains(self, x: float, y: float) -> bool:
-        return self.x_min <= x <= self.x_max and self.y_min <= y <= self.y_max
-
-
-@dataclass(frozen=True)
-class AltitudeLimits:
-    """Allowed flight heights (m above the floor); leaving [min, max] is a height overrun."""
-
-    min: float = 0.5
-    max: float = 4.5
-
-
-@dataclass(frozen=True)
-class World:
-    """A fully resolved world: every wall has its x, every default filled in."""
-
-    name: str
-    corridor: Corridor
-    cylinders: tuple[Cylinder, ...]
-    walls: tuple[Wall, ...]
-    start: Pose
-    safety_zone: SafetyZone
-    altitude: AltitudeLimits
-    source: str = ""
-    description: str = ""
-    obstacle_order: str | None = None
-    drone_radius: float = 0.3
-    boxes: tuple[Box, ...] = field(default=(), compare=False)
-
-    def __post_init__(self) -> None:
-        if not self.boxes:
-            object.__setattr__(
-                self, "boxes", tuple(b for w in self.walls for b in wall_boxes(w, self.corridor))
-            )
-
-    @property
-    def goal(self) -> tuple[float, float, float]:
-        """Goal point (m): the safety-zone centre at the start altitude."""
-        cx, cy = self.safety_zone.centre
-        return (cx, cy, self.start.z)
-
-
-def wall_boxes(wall: Wall, corridor: Corridor) -> list[Box]:
-    """Decompose a wall minus its openings into solid axis-aligned boxes.
-
-    The wall spans y in [-W/2, W/2] and z in [0, min(height, H)]; cells of the grid formed by all
-    opening edges are solid unless inside an opening, and vertical runs of solid cells are merged.
-    """
-    half = corridor.width / 2.0
-    top = min(wall.height, corridor.height)
-    ys = {-half, half}
-    zs = {0.0, top}
-    for o in wall.openings:
-        ys.update((min(max(o.y_min, -half), half), min(max(o.y_max, -half), half)))
-        zs.update((min(max(o.z_min, 0.0), top), min(max(o.z_max, 0.0), top)))
-    ys_s, zs_s = sorted(ys), sorted(zs)
-    x0, x1 = wall.x - wall.thickness / 2.0, wall.x + wall.thickness / 2.0
-    columns: list[tuple[float, float, list[tuple[float, float]]]] = []
-    for ya, yb in itertools.pairwise(ys_s):
-        if yb - ya <= 1e-9:
-            continue
-        yc = 0.5 * (ya + yb)
-        runs: list[tuple[float, float]] = []
-        for za, zb in itertools.pairwise(zs_s):
-            if zb - za <= 1e-9:
-                continue
-            zc = 0.5 * (za + zb)
-            holed = any(o.y_min < yc < o.y_max and o.z_min < zc < o.z_max for o in wall.openings)
-            if holed:
-                continue
-            if runs and abs(runs[-1][1] - za) < 1e-9:
-                runs[-1] = (runs[-1][0], zb)
-            else:
-                runs.append((za, zb))
-        if columns and columns[-1][2] == runs and abs(columns[-1][1] - ya) < 1e-9:
-            columns[-1] = (columns[-1][0], yb, runs)
-        else:
-            columns.append((ya, yb, runs))
-    return [Box(x0, x1, ya, yb, za, zb) for ya, yb, runs in columns for za, zb in runs]
-
-
-# ----------------------------------------------------------------------------------------- loading
-
-_TOP_KEYS = {
-    "name",
-    "description",
-    "corridor",
-    "start",
-    "safety_zone",
-    "altitude",
-    "cylinders",
-    "walls",
-    "slots",
-    "default_order",
-    "drone_radius",
-}
-
-
-class _Reader:
-    """Typed access to a YAML mapping that raises WorldError naming file and field."""
-
-    def __init__(self, source: str) -> None:
-        self.source = source
-
-    def fail(self, fld: str, msg: str) -> WorldError:
-        return WorldError(f"{self.source}: field '{fld}': {msg}")
-
-    def mapping(self, value: Any, fld: str, allowed: set[str]) -> dict[str, Any]:
-        if value is None:
-            return {}
-        if not isinstance(value, dict):
-            raise self.fail(fld or "<root>", f"expected a mapping, got {type(value).__name__}")
-        for k in value:
-            if k not in allowed:
-                raise self.fail(f"{fld}.{k}" if fld else str(k), f"unknown key (allowed: {sorted(allowed)})")
-        return value
-
-    def number(self, m: dict[str, Any], key: str, fld: str, default: float | None = None) -> float:
-        if key not in m or m[key] is None:
-            if default is None:
-                raise self.fail(f"{fld}.{key}", "missing")
-            return default
-        v = m[key]
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(float(v)):
-            raise self.fail(f"{fld}.{key}", f"expected a finite number, got {v!r}")
-        return float(v)
-
-    def seq(self, value: Any, fld: str) -> list[Any]:
-        if value is None:
-            return []
-        if not isinstance(value, list):
-            raise self.fail(fld, f"expected a list, got {type(value).__name__}")
-        return value
+MAX_WORLD_BYTES = 1 << 20  # a world file is a few kB; anything above 1 MiB is refused unread
+_CHECKED: dict[World, None] = {}  # worlds whose free path was already proven (a reset reloads them)
+_CHECKED_LIMIT = 64
 
 
 def _resolve_source(name_or_path: str) -> Path:
@@ -252,221 +64,62 @@ def _resolve_source(name_or_path: str) -> Path:
     )
 
 
-def load_world(name_or_path: str, obstacle_order: str | None = None) -> World:
+def read_world_text(path: Path, max_bytes: int = MAX_WORLD_BYTES) -> str:
+    """The text of a world file, refusing (WorldError) anything that is not a regular file, is larger
+    than max_bytes or is not UTF-8 text. The size is checked on the open file and the read is bounded,
+    so a file that grows meanwhile (or a FIFO, a device) cannot make it read more."""
+    try:
+        with open(path, "rb") as f:
+            st = os.fstat(f.fileno())
+            if not (st.st_mode & 0o170000) == 0o100000:
+                raise WorldError(f"{path}: field '<file>': not a regular file")
+            if st.st_size > max_bytes:
+                raise WorldError(f"{path}: field '<file>': {st.st_size} bytes, more than the {max_bytes} "
+                                 "a world file may have")
+            raw = f.read(max_bytes + 1)
+    except OSError as exc:
+        why = exc.strerror or type(exc).__name__
+        raise WorldError(f"{path}: field '<file>': cannot be read ({why})") from None
+    if len(raw) > max_bytes:
+        raise WorldError(f"{path}: field '<file>': more than the {max_bytes} bytes a world file may have")
+    if b"\0" in raw:
+        raise WorldError(f"{path}: field '<file>': binary data, not a YAML world file")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise WorldError(f"{path}: field '<file>': not UTF-8 text, not a YAML world file") from None
+
+
+def load_world(name_or_path: str, obstacle_order: str | None = None, *, check_path: bool = True,
+               max_bytes: int = MAX_WORLD_BYTES) -> World:
     """Load a world by shipped name (`env1`, `env2`, `env3`), `random[:<seed>]`, or YAML path.
 
     `obstacle_order` (e.g. "45231") applies to worlds with `slots`: wall k goes to slot i, where k is
-    the i-th digit. Worlds without slots ignore it. Raises WorldError naming file and field.
+    the i-th digit. Worlds without slots ignore it. Unless `check_path` is False or the file says
+    `check_path: false`, the world must have a free path from the start to the safety zone at the
+    drone's size (uav_sim.paths); the error names the walls / cylinders that close it. Raises
+    WorldError naming file and field.
     """
     name_or_path = str(name_or_path)
     if name_or_path == "random" or name_or_path.startswith("random:"):
-        from uav_sim.generator import GeneratorConfig, generate_world
-
         seed_txt = name_or_path.partition(":")[2] or "0"
         try:
             seed = int(seed_txt)
         except ValueError:
             raise WorldError(f"{name_or_path}: field '<seed>': expected an integer seed") from None
-        return generate_world(seed, GeneratorConfig())
+        return generate_world(seed, GeneratorConfig())  # solvable by construction
     path = _resolve_source(name_or_path)
+    text = read_world_text(path, max_bytes)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise WorldError(f"{path}: field '<yaml>': not valid YAML ({exc})") from None
-    return world_from_dict(data, source=str(path), obstacle_order=obstacle_order)
-
-
-def world_from_dict(data: Any, source: str = "<dict>", obstacle_order: str | None = None) -> World:
-    """Build and validate a World from a parsed YAML mapping (see docs/worlds.md)."""
-    r = _Reader(source)
-    top = r.mapping(data, "", _TOP_KEYS)
-    if not top:
-        raise r.fail("<root>", "empty world file")
-    name = top.get("name", Path(source).stem)
-    if not isinstance(name, str):
-        raise r.fail("name", "expected a string")
-    description = str(top.get("description", ""))
-
-    cm = r.mapping(top.get("corridor"), "corridor", {"length", "width", "height"})
-    corridor = Corridor(
-        length=r.number(cm, "length", "corridor", 55.0),
-        width=r.number(cm, "width", "corridor", 10.0),
-        height=r.number(cm, "height", "corridor", 5.0),
-    )
-    for k in ("length", "width", "height"):
-        if getattr(corridor, k) <= 0:
-            raise r.fail(f"corridor.{k}", "must be > 0")
-    half = corridor.width / 2.0
-    drone_radius = r.number(top, "drone_radius", "", 0.3)
-    if not 0 < drone_radius < half:
-        raise r.fail("drone_radius", "must be in (0, width/2)")
-
-    cylinders = []
-    for i, c in enumerate(r.seq(top.get("cylinders"), "cylinders")):
-        fld = f"cylinders[{i}]"
-        cmap = r.mapping(c, fld, {"id", "x", "y", "radius", "height"})
-        cyl = Cylinder(
-            x=r.number(cmap, "x", fld),
-            y=r.number(cmap, "y", fld),
-            radius=r.number(cmap, "radius", fld, 0.5),
-            height=r.number(cmap, "height", fld, corridor.height),
-            id=int(r.number(cmap, "id", fld, float(i + 1))),
-        )
-        if cyl.radius <= 0:
-            raise r.fail(f"{fld}.radius", "must be > 0")
-        if cyl.height <= 0:
-            raise r.fail(f"{fld}.height", "must be > 0")
-        if not 0 <= cyl.x <= corridor.length:
-            raise r.fail(f"{fld}.x", f"{cyl.x} is outside the corridor [0, {corridor.length}]")
-        if not -half <= cyl.y <= half:
-            raise r.fail(f"{fld}.y", f"{cyl.y} is outside the corridor [{-half}, {half}]")
-        cylinders.append(cyl)
-
-    slots_raw = top.get("slots")
-    slots = [r.number({"v": s}, "v", f"slots[{i}]") for i, s in enumerate(r.seq(slots_raw, "slots"))]
-    walls_raw = r.seq(top.get("walls"), "walls")
-    walls: list[Wall] = []
-    for i, w in enumerate(walls_raw):
-        fld = f"walls[{i}]"
-        wmap = r.mapping(w, fld, {"id", "x", "thickness", "height", "openings"})
-        wid = int(r.number(wmap, "id", fld, float(i + 1)))
-        if slots:
-            if "x" in wmap:
-                raise r.fail(f"{fld}.x", "walls of a world with 'slots' take x from the slot, omit x")
-            x = math.nan
-        else:
-            x = r.number(wmap, "x", fld)
-            if not 0 < x < corridor.length:
-                raise r.fail(f"{fld}.x", f"{x} is outside the corridor (0, {corridor.length})")
-        thickness = r.number(wmap, "thickness", fld, 0.2)
-        if thickness <= 0:
-            raise r.fail(f"{fld}.thickness", "must be > 0")
-        height = r.number(wmap, "height", fld, corridor.height)
-        openings = []
-        for j, o in enumerate(r.seq(wmap.get("openings"), f"{fld}.openings")):
-            ofld = f"{fld}.openings[{j}]"
-            omap = r.mapping(o, ofld, {"y_min", "y_max", "z_min", "z_max"})
-            op = Opening(
-                y_min=r.number(omap, "y_min", ofld),
-                y_max=r.number(omap, "y_max", ofld),
-                z_min=r.number(omap, "z_min", ofld, 0.0),
-                z_max=r.number(omap, "z_max", ofld, corridor.height),
-            )
-            if not op.y_min < op.y_max:
-                raise r.fail(f"{ofld}.y_max", "must be greater than y_min")
-            if not op.z_min < op.z_max:
-                raise r.fail(f"{ofld}.z_max", "must be greater than z_min")
-            if op.y_max <= -half or op.y_min >= half:
-                raise r.fail(f"{ofld}.y_min", "opening lies outside the corridor width")
-            openings.append(op)
-        walls.append(Wall(x=x, openings=tuple(openings), thickness=thickness, height=height, id=wid))
-
-    order_used: str | None = None
-    if slots:
-        ids = [w.id for w in walls]
-        if len(slots) != len(walls):
-            raise r.fail("slots", f"{len(slots)} slots for {len(walls)} walls: need one slot per wall")
-        if sorted(ids) != list(range(1, len(walls) + 1)):
-            raise r.fail("walls", f"wall ids must be 1..{len(walls)} when 'slots' is used, got {ids}")
-        default_order = str(top.get("default_order", "".join(str(k) for k in range(1, len(walls) + 1))))
-        order_used = default_order if obstacle_order is None else str(obstacle_order)
-        ofield = "default_order" if obstacle_order is None else "obstacle_order"
-        if sorted(order_used) != sorted(str(k) for k in ids) or len(order_used) != len(walls):
-            raise r.fail(ofield, f"{order_used!r} is not a permutation of {''.join(map(str, sorted(ids)))}")
-        by_id = {w.id: w for w in walls}
-        walls = [replace(by_id[int(k)], x=slots[i]) for i, k in enumerate(order_used)]
-        for i, s in enumerate(slots):
-            if not 0 < s < corridor.length:
-                raise r.fail(f"slots[{i}]", f"{s} is outside the corridor (0, {corridor.length})")
-    elif obstacle_order is not None:
-        order_used = None  # documented: worlds without slots ignore the order
-
-    sm = r.mapping(top.get("start"), "start", {"x", "y", "z", "yaw_deg"})
-    if "start" not in top:
-        raise r.fail("start", "missing")
-    start = Pose(
-        x=r.number(sm, "x", "start"),
-        y=r.number(sm, "y", "start", 0.0),
-        z=r.number(sm, "z", "start", 1.5),
-        yaw=math.radians(r.number(sm, "yaw_deg", "start", 0.0)),
-    )
-    zm = r.mapping(top.get("safety_zone"), "safety_zone", {"x_min", "x_max", "y_min", "y_max"})
-    zone = SafetyZone(
-        x_min=r.number(zm, "x_min", "safety_zone", corridor.length - 1.0),
-        x_max=r.number(zm, "x_max", "safety_zone", corridor.length),
-        y_min=r.number(zm, "y_min", "safety_zone", -half),
-        y_max=r.number(zm, "y_max", "safety_zone", half),
-    )
-    if not (0 <= zone.x_min < zone.x_max <= corridor.length):
-        raise r.fail("safety_zone.x_max", "need 0 <= x_min < x_max <= corridor.length")
-    if not (-half <= zone.y_min < zone.y_max <= half):
-        raise r.fail("safety_zone.y_max", "need -width/2 <= y_min < y_max <= width/2")
-    am = r.mapping(top.get("altitude"), "altitude", {"min", "max"})
-    alt = AltitudeLimits(min=r.number(am, "min", "altitude", 0.5), max=r.number(am, "max", "altitude", 4.5))
-    if not 0 <= alt.min < alt.max <= corridor.height:
-        raise r.fail("altitude.max", "need 0 <= min < max <= corridor.height")
-    if not (drone_radius <= start.x <= corridor.length - drone_radius):
-        raise r.fail("start.x", f"{start.x} is not inside the corridor with the drone's radius")
-    if not abs(start.y) <= half - drone_radius:
-        raise r.fail("start.y", f"{start.y} is not inside the corridor with the drone's radius")
-    if not alt.min < start.z < alt.max:
-        raise r.fail("start.z", f"{start.z} is outside the altitude limits [{alt.min}, {alt.max}]")
-
-    world = World(
-        name=name,
-        corridor=corridor,
-        cylinders=tuple(cylinders),
-        walls=tuple(walls),
-        start=start,
-        safety_zone=zone,
-        altitude=alt,
-        source=source,
-        description=description,
-        obstacle_order=order_used,
-        drone_radius=drone_radius,
-    )
-    from uav_sim.geometry import clearance
-
-    if float(clearance(world, [[start.x, start.y, start.z]])[0]) <= drone_radius:
-        raise r.fail("start", "the drone at the start pose touches an obstacle")
+        where = getattr(exc, "problem_mark", None)
+        at = f" at line {where.line + 1}, column {where.column + 1}" if where is not None else ""
+        raise WorldError(f"{path}: field '<yaml>': not valid YAML{at}") from None
+    world = world_from_dict(data, source=str(path), obstacle_order=obstacle_order)
+    if check_path and data.get("check_path", True) and world not in _CHECKED:
+        check_free_path(world)
+        if len(_CHECKED) >= _CHECKED_LIMIT:
+            _CHECKED.pop(next(iter(_CHECKED)))
+        _CHECKED[world] = None
     return world
-
-
-def world_to_dict(world: World) -> dict[str, Any]:
-    """Inverse of world_from_dict for a resolved world (walls keep their x; no slots)."""
-    c = world.corridor
-    return {
-        "name": world.name,
-        "description": world.description,
-        "corridor": {"length": c.length, "width": c.width, "height": c.height},
-        "drone_radius": world.drone_radius,
-        "start": {
-            "x": world.start.x,
-            "y": world.start.y,
-            "z": world.start.z,
-            "yaw_deg": math.degrees(world.start.yaw),
-        },
-        "safety_zone": {
-            "x_min": world.safety_zone.x_min,
-            "x_max": world.safety_zone.x_max,
-            "y_min": world.safety_zone.y_min,
-            "y_max": world.safety_zone.y_max,
-        },
-        "altitude": {"min": world.altitude.min, "max": world.altitude.max},
-        "cylinders": [
-            {"id": k.id, "x": k.x, "y": k.y, "radius": k.radius, "height": k.height} for k in world.cylinders
-        ],
-        "walls": [
-            {
-                "id": w.id,
-                "x": w.x,
-                "thickness": w.thickness,
-                "height": min(w.height, c.height),
-                "openings": [
-                    {"y_min": o.y_min, "y_max": o.y_max, "z_min": o.z_min, "z_max": min(o.z_max, c.height)}
-                    for o in w.openings
-                ],
-            }
-            for w in world.walls
-        ],
-    }
