@@ -263,3 +263,18 @@ def test_killed_recorder_bag_is_readable_and_reindexable(tmp_path: Path) -> None
     assert (bag / "metadata.yaml").exists() and (tmp_path / "killed.orig").is_dir()
     indep, _stamps, _infos = independent_read(bag)  # the repaired file has its summary: the seeking reader
     assert indep == counts
+
+
+def test_ros_train_record_adds_the_recorder_first(tmp_path: Path) -> None:
+    from dacsac_trainer.bags.collect import recorder_spec
+    from dacsac_trainer.cli import build_parser
+
+    args = build_parser().parse_args(["ros-train", "--record", str(tmp_path / "bag"), "--num-sims", "2"])
+    assert args.record == str(tmp_path / "bag")
+    spec = recorder_spec(Path(args.record), ["sim0", "sim1"])
+    argv = spec.argv(Path("/bin/true"))
+    assert argv[:2] == ["/bin/true", "--ros-args"]
+    assert (
+        f"out:={json.dumps(str((tmp_path / 'bag').resolve()))}" in argv
+        and 'namespaces:=["sim0", "sim1"]' in argv
+    )

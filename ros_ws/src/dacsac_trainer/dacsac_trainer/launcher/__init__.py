@@ -42,6 +42,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--domain-id", dest="domain_id", type=int, help="ROS_DOMAIN_ID for the children")
     parser.add_argument("--max-wall-s", dest="max_wall_s", type=float,
                         help="stop (checkpoint saved) after this many seconds")
+    parser.add_argument("--record", metavar="BAG", help="record the run into this rosbag2 (MCAP) bag folder "
+                        "(bag_recorder next to the nodes; docs/offline.md)")
     parser.add_argument("--no-report", action="store_true", help="skip the final evaluation")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("-v", "--verbose", action="store_true", help="echo every node's output")
@@ -55,6 +57,12 @@ def main(args: argparse.Namespace) -> int:
         return 2
     try:
         specs = build_specs(opts)
+        if getattr(args, "record", None):
+            from dacsac_trainer.bags.collect import recorder_spec
+
+            if Path(args.record).exists():
+                raise FileNotFoundError(f"--record {args.record} exists already; not overwriting")
+            specs.insert(0, recorder_spec(Path(args.record), opts.namespaces))
         for spec in specs:
             find_executable(spec.package, spec.executable)
     except FileNotFoundError as exc:
