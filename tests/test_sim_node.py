@@ -17,18 +17,17 @@ from typing import Any
 
 import numpy as np
 import pytest
-
-rclpy = pytest.importorskip("rclpy")
-from dacsac_interfaces.msg import StepInfo  # noqa: E402
-from dacsac_interfaces.srv import Reset  # noqa: E402
-from geometry_msgs.msg import PoseStamped, Twist, TwistStamped  # noqa: E402
-from nav_msgs.msg import Odometry  # noqa: E402
-from node_procs import NS, NodeProcess, Participant, node_command, reliable, stamp_ns  # noqa: E402
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
-from rcl_interfaces.srv import SetParameters  # noqa: E402
-from rclpy.qos import QoSProfile  # noqa: E402
-from rosgraph_msgs.msg import Clock  # noqa: E402
-from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
+import rclpy  # noqa: F401  (a missing rclpy fails these tests instead of skipping them)
+from dacsac_interfaces.msg import StepInfo
+from dacsac_interfaces.srv import Reset
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from node_procs import NS, NodeProcess, Participant, node_command, reliable, stamp_ns
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, Image
 
 pytestmark = pytest.mark.ros
 
@@ -248,6 +247,50 @@ def test_realtime_holds_commands_hovers_after_timeout_and_auto_resets(ros) -> No
     ended = [m for m in infos if m.episode_id == episode and m.truncated]
     assert ended, [(m.episode_id, m.step, m.outcome) for m in infos][-5:]
     assert ended and ended[0].step == steps and ended[0].outcome == StepInfo.OUTCOME_MAX_STEPS
+
+
+def test_hostile_resets_all_get_a_reply_and_the_node_lives_on(ros, tmp_path: Path) -> None:
+    """reset loads only shipped names, random[:seed], the node's own world file and .yaml files under
+    world_dirs; binary, oversized, directory, non-world, traversal and symlink-escape requests are each
+    answered with accepted=false and a reason that quotes nothing of the file."""
+    secret, unread = "SECRET_TOKEN_c41d", "NEVER_READ_9e2b"  # in files under world_dirs / outside them
+    worlds = tmp_path / "worlds"
+    worlds.mkdir()
+    good = worlds / "good.yaml"
+    good.write_text((REPO_ROOT / "ros_ws/src/uav_sim/uav_sim/worlds/env3.yaml").read_text())
+    outside = tmp_path / "outside.yaml"
+    outside.write_text(f"{unread}: 1\n")
+    (worlds / "escape.yaml").symlink_to(outside)
+    (worlds / "binary.yaml").write_bytes(b"\x7fELF\x02\x01" + secret.encode() + b"\x00" * 256)
+    (worlds / "huge.yaml").write_text("# " + "x" * (3 << 20) + "\n")
+    (worlds / "other.yaml").write_text(f"{secret}: [1, 2, 3]\n")
+    (worlds / "dir.yaml").mkdir()
+    closed = (REPO_ROOT / "ros_ws/src/uav_sim/uav_sim/worlds/env1.yaml").read_text()
+    (worlds / "closed.yaml").write_text(closed + "walls:\n  - {id: 8, x: 30.0, openings: []}\n")
+    start, client = ros
+    sim = start({"mode": "lockstep", "world": "env1", "image_width": 16, "image_height": 16,
+                 "world_dirs": f"['{worlds}']"})
+    reset = client.node.create_client(Reset, "reset")
+    hostile = {
+        "binary.yaml": "binary data", "huge.yaml": "more than the", "other.yaml": "unknown key",
+        "dir.yaml": "not a regular file", "../outside.yaml": "outside the world_dirs",
+        "escape.yaml": "outside the world_dirs", str(outside): "outside the world_dirs",
+        "/etc/passwd": "unknown world", "closed.yaml": "wall 8", "x" * 4000: "longer than",
+    }
+    for name, needle in hostile.items():
+        resp = client.call(reset, Reset.Request(world=name, obstacle_order="", seed=-1))
+        assert not resp.accepted and resp.episode_id == 0, (name, resp.message)
+        assert needle in resp.message and len(resp.message) < 500, resp.message
+        assert secret not in resp.message and unread not in resp.message, resp.message
+        assert sim.alive(), sim.output()
+    bad_order = client.call(reset, Reset.Request(world="env2", obstacle_order="1; rm -rf /", seed=-1))
+    assert not bad_order.accepted and "obstacle_order" in bad_order.message, bad_order.message
+    ok = client.call(reset, Reset.Request(world="good.yaml", obstacle_order="", seed=4))
+    assert ok.accepted and ok.episode_id == 1 and "good.yaml" in ok.message, ok.message
+    again = client.call(reset, Reset.Request(world="random:7", obstacle_order="", seed=-1))
+    assert again.accepted and again.episode_id == 2, again.message
+    assert sim.alive(), sim.output()
+    assert unread not in sim.output(), "a file outside world_dirs was read"
 
 
 @pytest.mark.parametrize(("params", "needle"), [

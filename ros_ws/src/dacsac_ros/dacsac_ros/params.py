@@ -1,6 +1,8 @@
 """The declared-parameter table every dacsac node keeps.
 
-A node lists its parameters once::
+A node lists its parameters once (a default may be a ``Parameter.Type`` instead of a value, for a
+parameter that has none by default, e.g. ``Parameter.Type.STRING_ARRAY`` for an empty string list,
+which rclpy could not type from ``[]``)::
 
     PARAMETERS: ParameterTable = {
         "max_speed": (2.0, "limit on |linear.x| (m/s)", float_range(0.0, 20.0), False),
@@ -26,6 +28,7 @@ from rcl_interfaces.msg import (
     ParameterType,
     SetParametersResult,
 )
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -86,7 +89,18 @@ def declare_parameters(node: Node, table: ParameterTable) -> dict[str, Any]:
         _coerce_override(node, name, default)
         node.declare_parameter(name, default, descriptor(name, table))
     node.add_pre_set_parameters_callback(integers_to_doubles(table))
-    return {name: node.get_parameter(name).value for name in table}
+    return {name: _value(node, name, table[name][0]) for name in table}
+
+
+def _value(node: Node, name: str, default: Any) -> Any:
+    """A parameter's value; a typed parameter without a value (an empty array) reads as []."""
+    try:
+        value = node.get_parameter(name).value
+    except ParameterUninitializedException:
+        value = None
+    if value is None and isinstance(default, Parameter.Type):
+        return [] if default.name.endswith("_ARRAY") else None
+    return value
 
 
 def coerce(table: ParameterTable, name: str, type_: Any, value: Any) -> Any:

@@ -75,6 +75,7 @@ TABLE: params.ParameterTable = {
     "speed": (2.0, "a double in [0, 20]", params.float_range(0.0, 20.0), False),
     "count": (3, "an int in [1, 10]", params.int_range(1, 10), False),
     "name": ("a", "a read-only string", {}, True),
+    "dirs": (Parameter.Type.STRING_ARRAY, "a string list, empty by default", {}, True),
 }
 
 
@@ -94,7 +95,7 @@ def test_declare_parameters_with_descriptors(context) -> None:
     node = _node(context)
     try:
         values = params.declare_parameters(node, TABLE)
-        assert values == {"speed": 2.0, "count": 3, "name": "a"}
+        assert values == {"speed": 2.0, "count": 3, "name": "a", "dirs": []}
         desc = node.describe_parameter("speed")
         assert desc.description == "a double in [0, 20]"
         assert desc.floating_point_range[0].to_value == 20.0
@@ -105,10 +106,12 @@ def test_declare_parameters_with_descriptors(context) -> None:
 
 
 def test_integer_override_and_set_of_a_double_become_floats(context) -> None:
-    node = _node(context, [Parameter("speed", Parameter.Type.INTEGER, 4)])
+    node = _node(context, [Parameter("speed", Parameter.Type.INTEGER, 4),
+                           Parameter("dirs", Parameter.Type.STRING_ARRAY, ["/a", "/b"])])
     try:
         values = params.declare_parameters(node, TABLE)
         assert values["speed"] == 4.0 and isinstance(values["speed"], float)
+        assert values["dirs"] == ["/a", "/b"]
         result = node.set_parameters([Parameter("speed", Parameter.Type.INTEGER, 7)])[0]
         assert result.successful, result.reason
         value = node.get_parameter("speed")

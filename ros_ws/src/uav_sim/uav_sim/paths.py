@@ -180,6 +180,6 @@ def check_free_path(world: World, resolution: float = 0.1, margin: float = 0.05)
     raise WorldError(
         f"{world.source or world.name}: field 'walls/cylinders': no free path from the start to the "
         f"safety zone at the drone's size ({size}, flight plane z = {world.start.z:g} m): {why}; set "
-        "'check_path: false' in the file (or load_world(..., check_path=False)) for a deliberately "
+        "check_path: false in the file (or load_world(..., check_path=False)) for a deliberately "
         "closed world"
     )

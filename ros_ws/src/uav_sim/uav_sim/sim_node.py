@@ -35,6 +35,7 @@ drone flying); NaN/inf commands are dropped with a throttled warning.
 from __future__ import annotations
 
 import math
+import re
 import sys
 import time
 from typing import Any
@@ -50,15 +51,18 @@ from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
 
 from uav_sim import ros_io
+from uav_sim.access import reply_reason, resolve_reset_world
 from uav_sim.env import CorridorEnv, EnvConfig
-from uav_sim.world import WorldError, load_world
+from uav_sim.world import MAX_WORLD_BYTES, WorldError, load_world
 
 MODES = ("lockstep", "realtime")
 RENDERERS = ("analytic", "pybullet")
+ORDER = re.compile(r"[1-9]{1,9}")
 HOVER = np.array([math.nan, math.nan])  # CorridorEnv applies a non-finite action as hover (zero velocity)
 
 
@@ -66,6 +70,9 @@ HOVER = np.array([math.nan, math.nan])  # CorridorEnv applies a non-finite actio
 PARAMETERS: ParameterTable = {
     "world": ("env1", "shipped world (env1, env2, env3) or YAML path; change it with the reset service",
               {}, True),
+    "world_dirs": (Parameter.Type.STRING_ARRAY, "directories whose .yaml worlds a reset request may load "
+                   "(symlinks and '..' resolved, nothing outside is read); empty = shipped worlds, random "
+                   "and the world parameter's own file only", {}, True),
     "obstacle_order": ("", "wall order for worlds with slots, e.g. 45231; empty = the world's default",
                        {}, True),
     "seed": (-1, "RNG seed of the first episode; < 0 = unseeded", int_range(-1, 2**62), True),
@@ -296,32 +303,55 @@ class SimNode(Node):
             self._publish_observation()
 
     def _on_reset(self, request: Reset.Request, response: Reset.Response) -> Reset.Response:
-        """Start a new episode. Empty world and obstacle_order keep the current world as it is; a
-        non-empty one is loaded (and so validated) first, then handed to the env as a World, so the
-        env's RNG and state stay untouched when it is rejected, and `random` gives a new world each time.
-        An empty obstacle_order keeps the current order for the same world and takes a new world's
-        default order."""
+        """Start a new episode; every request gets a reply, whatever it holds.
+
+        Empty world and obstacle_order keep the current world as it is. A non-empty world must be a
+        shipped name, random[:seed], the file of the `world` parameter or a .yaml file under
+        `world_dirs` (uav_sim.access); it is loaded (and so validated, size-limited, path-checked)
+        first, then handed to the env as a World, so the env's RNG and state stay untouched when it is
+        rejected, and `random` gives a new world each time. An empty obstacle_order keeps the current
+        order for the same world and takes a new world's default order. A rejection's message is a
+        short reason that never quotes file contents; the full error goes to the log."""
+        response.episode_id = self.episode_id
+        try:
+            return self._reset(request, response)
+        except Exception as exc:  # whatever went wrong, the caller gets an answer and the node lives on
+            response.accepted = False
+            response.episode_id = self.episode_id
+            response.message = f"reset failed: {type(exc).__name__} (details in the sim_node log)"
+            self.get_logger().error(f"reset failed: {exc!r}")
+            return response
+
+    def _reject(self, response: Reset.Response, exc: BaseException) -> Reset.Response:
+        response.accepted = False
+        response.episode_id = self.episode_id
+        response.message = "reset rejected: " + reply_reason(exc)
+        self.get_logger().warning(f"reset rejected: {exc}")
+        return response
+
+    def _reset(self, request: Reset.Request, response: Reset.Response) -> Reset.Response:
         seed = int(request.seed) if request.seed >= 0 else None
         world, order = self.world_name, self.obstacle_order
         options: dict[str, Any] | None = None
         if request.world or request.obstacle_order:
-            world = request.world or self.world_name
-            order = request.obstacle_order or (self.obstacle_order if world == self.world_name else None)
             try:
-                options = {"world": load_world(world, order), "obstacle_order": order}
-            except (WorldError, OSError) as exc:
-                response.accepted = False
-                response.episode_id = self.episode_id
-                response.message = str(exc)
-                self.get_logger().warning(f"reset rejected: {exc}")
-                return response
+                requested = str(request.world or self.world_name)
+                world = resolve_reset_world(requested, self.p["world_dirs"] or [], str(self.p["world"]))
+                if request.obstacle_order and not ORDER.fullmatch(request.obstacle_order):
+                    raise WorldError("obstacle_order must be up to 9 digits, e.g. 45231")
+                same = world == self.world_name
+                order = request.obstacle_order or (self.obstacle_order if same else None)
+                loaded = load_world(world, order, max_bytes=MAX_WORLD_BYTES)
+                options = {"world": loaded, "obstacle_order": order}
+            except (WorldError, OSError, RecursionError, UnicodeError) as exc:
+                return self._reject(response, exc)
         try:
             self._start_episode(seed, options=options)
         except Exception as exc:  # the env refused after all: report it, keep the node alive
             response.accepted = False
             response.episode_id = self.episode_id
-            response.message = f"reset failed: {exc}"
-            self.get_logger().error(response.message)
+            response.message = "reset failed: " + reply_reason(exc)
+            self.get_logger().error(f"reset failed: {exc!r}")
             return response
         self.world_name, self.obstacle_order = world, order
         response.accepted = True
@@ -329,7 +359,6 @@ class SimNode(Node):
         response.message = (f"episode {self.episode_id}: world {world}, obstacle order "
                             f"{self.env.world.obstacle_order}, seed {'continued' if seed is None else seed}")
         return response
-
 
 def main(args: list[str] | None = None) -> int:
     return run_node(SimNode, "sim_node", args, close=lambda node: node.env.close())

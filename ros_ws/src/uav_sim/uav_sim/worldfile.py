@@ -25,6 +25,10 @@ from uav_sim.model import (
     WorldError,
 )
 
+# bounds on what one file can make the loader (and the free-path check, the renderers) do
+MAX_ITEMS = 1000  # cylinders, slots
+MAX_WALLS = 100
+MAX_OPENINGS = 50  # per wall
 _TOP_KEYS = {
     "name",
     "description",
@@ -70,11 +74,13 @@ class _Reader:
             raise self.fail(f"{fld}.{key}", f"expected a finite number, got {v!r}")
         return float(v)
 
-    def seq(self, value: Any, fld: str) -> list[Any]:
+    def seq(self, value: Any, fld: str, limit: int = MAX_ITEMS) -> list[Any]:
         if value is None:
             return []
         if not isinstance(value, list):
             raise self.fail(fld, f"expected a list, got {type(value).__name__}")
+        if len(value) > limit:
+            raise self.fail(fld, f"{len(value)} entries, more than the {limit} a world may have")
         return value
 
 
@@ -128,7 +134,7 @@ def world_from_dict(data: Any, source: str = "<dict>", obstacle_order: str | Non
 
     slots_raw = top.get("slots")
     slots = [r.number({"v": s}, "v", f"slots[{i}]") for i, s in enumerate(r.seq(slots_raw, "slots"))]
-    walls_raw = r.seq(top.get("walls"), "walls")
+    walls_raw = r.seq(top.get("walls"), "walls", MAX_WALLS)
     walls: list[Wall] = []
     for i, w in enumerate(walls_raw):
         fld = f"walls[{i}]"
@@ -147,7 +153,7 @@ def world_from_dict(data: Any, source: str = "<dict>", obstacle_order: str | Non
             raise r.fail(f"{fld}.thickness", "must be > 0")
         height = r.number(wmap, "height", fld, corridor.height)
         openings = []
-        for j, o in enumerate(r.seq(wmap.get("openings"), f"{fld}.openings")):
+        for j, o in enumerate(r.seq(wmap.get("openings"), f"{fld}.openings", MAX_OPENINGS)):
             ofld = f"{fld}.openings[{j}]"
             omap = r.mapping(o, ofld, {"y_min", "y_max", "z_min", "z_max"})
             op = Opening(
