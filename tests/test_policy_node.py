@@ -17,18 +17,17 @@ from typing import Any
 
 import numpy as np
 import pytest
-
-rclpy = pytest.importorskip("rclpy")
-torch = pytest.importorskip("torch")
-from dacsac_interfaces.msg import PolicyWeights, StepInfo  # noqa: E402
-from dacsac_policy.networks import ActorConfig, EncoderConfig  # noqa: E402
-from dacsac_policy.policy import Policy  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from geometry_msgs.msg import PoseStamped, Twist, TwistStamped  # noqa: E402
-from nav_msgs.msg import Odometry  # noqa: E402
-from node_procs import NS, NodeProcess, Participant, node_command, reliable, stamp_ns  # noqa: E402
-from sensor_msgs.msg import Image  # noqa: E402
-from std_msgs.msg import Bool  # noqa: E402
+import rclpy  # noqa: F401  (a missing rclpy or torch fails these tests instead of skipping them)
+import torch
+from dacsac_interfaces.msg import PolicyWeights, StepInfo
+from dacsac_policy.networks import ActorConfig, EncoderConfig
+from dacsac_policy.policy import Policy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from node_procs import NS, NodeProcess, Participant, node_command, reliable, stamp_ns
+from sensor_msgs.msg import Image
+from std_msgs.msg import Bool
 
 pytestmark = pytest.mark.ros
 
@@ -249,8 +248,13 @@ def test_lockstep_answers_by_stamp_swaps_weights_and_survives_bad_input(ros) -> 
     client.estop_pub.publish(Bool(data=False))
     client.spin_until(lambda: diag_values(client).get("emergency_stop") == "false", 5, "estop released")
     assert client.ask().twist == a2.twist
+    # a fresh observation is an inference; the diagnostics period that holds it reports its latency
+    n_diags = len(client.diags)
+    client.ask()
+    client.spin_until(lambda: len(client.diags) > n_diags and int(diag_values(client).get(
+        "inferences_in_period", 0)) >= 1, 5, "diagnostics of a period with an inference")
     values = diag_values(client)
-    assert float(values["inference_latency_ms_mean"]) > 0.0 or values["inferences_in_period"] == "0"
+    assert 0.0 < float(values["inference_latency_ms_mean"]) <= float(values["inference_latency_ms_max"]) < 5e3
     assert node.alive(), node.output()
 
 
