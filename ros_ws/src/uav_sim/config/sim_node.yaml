@@ -21,3 +21,5 @@
     zero_command_hovers: true # an exact zero command hovers instead of being clipped up to v_min
     start_time: -1.0          # simulated time of the first observation, s; < 0: 1 s in lockstep, wall clock in realtime
     warn_period: 5.0          # s between repeats of one warning
+    camera_info_period: 1.0   # s (wall clock) between depth/camera_info messages (latched; 0 = every observation)
+    # world_dirs: ["/srv/dacsac/worlds"]   # read-only: folders whose .yaml worlds a reset may load (default none)
