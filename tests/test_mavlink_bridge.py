@@ -19,15 +19,14 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
-rclpy = pytest.importorskip("rclpy")
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from geometry_msgs.msg import TwistStamped  # noqa: E402
-from nav_msgs.msg import Odometry  # noqa: E402
-from node_procs import NodeProcess, Participant, node_command, reliable  # noqa: E402
-from pymavlink import mavutil  # noqa: E402
-from std_msgs.msg import Bool  # noqa: E402
-from std_srvs.srv import SetBool  # noqa: E402
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+from node_procs import NodeProcess, Participant, node_command, reliable
+from pymavlink import mavutil
+from std_msgs.msg import Bool
+from std_srvs.srv import SetBool
 
 pytestmark = pytest.mark.ros
 
@@ -278,7 +277,6 @@ def test_bad_parameters_exit_2(ros_env: dict[str, str], params: dict[str, Any], 
 
 
 def test_shipped_yaml_lists_every_parameter_with_its_default() -> None:
-    yaml = pytest.importorskip("yaml")
     from dacsac_drone.mavlink_bridge import PARAMETERS
 
     shipped = yaml.safe_load(PARAMS_FILE.read_text())["/**"]["ros__parameters"]

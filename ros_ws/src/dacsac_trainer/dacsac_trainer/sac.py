@@ -106,7 +106,7 @@ class Agent:
             soft_update(getattr(self.critic_target, name), getattr(self.critic, name), self.cfg.sac.tau)
 
     def attention_gammas(self) -> dict[str, float]:
-        """The critic encoder's attention scales (NOTES: they stayed below 0.1 in a calibration run)."""
+        """The critic encoder's attention scales (logged as update/gamma_* in TensorBoard)."""
         enc = self.critic.encoder
         return {
             f"gamma_{name}": float(layer.gamma.detach())
