@@ -16,7 +16,7 @@ WITH_ENV := source ./env.sh &&
 
 WS_INPUTS := $(wildcard ros_ws/src/*/package.xml ros_ws/src/*/setup.py ros_ws/src/*/setup.cfg \
 	ros_ws/src/*/CMakeLists.txt ros_ws/src/*/msg/*.msg ros_ws/src/*/srv/*.srv \
-	ros_ws/src/*/launch/*.py ros_ws/src/*/config/*.yaml)
+	ros_ws/src/*/launch/*.py ros_ws/src/*/config/*.yaml ros_ws/src/*/config/*.xml)
 
 .PHONY: setup train test lint bench eval clean distclean constraints
 

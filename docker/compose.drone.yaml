@@ -24,6 +24,9 @@ x-ros-node: &ros-node
   environment:
     ROS_AUTOMATIC_DISCOVERY_RANGE: LOCALHOST
     ROS_DOMAIN_ID: ${ROS_DOMAIN_ID:-0}
+    # full-size depth images through shared memory, not lost in fragments (docs/real_drone.md);
+    # give the camera driver's container the same profile
+    FASTRTPS_DEFAULT_PROFILES_FILE: /opt/dacsac/ros_ws/src/dacsac_bringup/config/fastdds_large_images.xml
 
 services:
   policy:

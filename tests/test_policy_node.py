@@ -456,3 +456,47 @@ def test_best_effort_driver_camera_info_and_stale_odometry(ros, tmp_path: Path) 
     assert got and all(is_zero(m) for m in got), "the narrow camera was flown"
     assert int(diag_values(client)["fov_refused"]) >= 1
     assert node.alive(), node.output()
+
+
+def test_large_image_profile_answers_every_best_effort_frame(ros_env: dict[str, str], tmp_path: Path,
+                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    """With the shipped Fast DDS profile (large shared-memory segment) a best-effort 640x480 16UC1
+    stream is not lost in fragments: each of 20 frames sent at 10 Hz gets its answer."""
+    from rclpy.qos import qos_profile_sensor_data
+
+    profile = REPO_ROOT / "ros_ws/src/dacsac_bringup/config/fastdds_large_images.xml"
+    monkeypatch.setenv("FASTRTPS_DEFAULT_PROFILES_FILE", str(profile))  # our participant
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env = {**ros_env, "FASTRTPS_DEFAULT_PROFILES_FILE": str(profile)}  # the node's
+    ckpt = tmp_path / "actor.safetensors"
+    ckpt.write_bytes(payload(seed=4, version=7))
+    namespace = f"/policy_profile_{os.getpid()}_{next(_counter)}"
+    client = Client(int(env["ROS_DOMAIN_ID"]), "client", namespace)
+    client.listen(True)
+    node = NodeProcess(_command(), PARAMS_FILE, {"mode": "realtime", "checkpoint": str(ckpt)}, env,
+                       tmp_path / "node.log", namespace)
+    try:
+        client.depth_pub = client.node.create_publisher(Image, "depth/image", qos_profile_sensor_data)
+        client.odom_pub = client.node.create_publisher(Odometry, "odom", qos_profile_sensor_data)
+        client.publish_goal(50.0, 0.0)
+        mm = np.linspace(800, 9000, 640, dtype=np.float32)[None].repeat(480, axis=0).astype(np.uint16)
+        deadline = time.monotonic() + 40
+        while not client.cmds and time.monotonic() < deadline:  # discovery
+            key = time.time_ns()
+            client.publish_odom(key)
+            client.publish_depth(key, image=mm)
+            client.spin_for(0.2)
+        assert client.cmds, "no answer: " + node.output()
+        keys = []
+        for _ in range(20):
+            keys.append(time.time_ns())
+            client.publish_odom(keys[-1])
+            client.publish_depth(keys[-1], image=mm)
+            client.spin_for(0.1)
+        client.spin_for(0.5)
+        lost = [k for k in keys if not client.answers(k)]
+        assert not lost, f"{len(lost)} of 20 best-effort frames lost with the large-image profile"
+        assert all(not is_zero(client.answers(k)[0]) for k in keys)
+    finally:
+        client.close()
+        node.stop()

@@ -7,7 +7,10 @@ Starts policy_node with config/drone.yaml (realtime, deterministic, best-effort 
 limits, depth/odometry timeouts), its depth topics remapped to a RealSense-style driver
 (`<camera>/image_rect_raw` 16UC1, `<camera>/camera_info`), and, unless `bridge:=false`, the
 dacsac_drone mavlink_bridge, which starts in hold: nothing moves until its `enable` service is called
-(docs/real_drone.md). The camera driver and the autopilot are yours to start.
+(docs/real_drone.md). The camera driver and the autopilot are yours to start. The nodes get
+FASTRTPS_DEFAULT_PROFILES_FILE = config/fastdds_large_images.xml (`dds_profile:=` to change it;
+`dds_profile:=none` keeps the environment's): start the camera driver with the same profile, or
+full-size best-effort images are lost in fragments.
 """
 
 from __future__ import annotations
@@ -43,6 +46,14 @@ def _nodes(context, *_args, **_kwargs):
     return nodes
 
 
+def _dds_profile(context, *_args, **_kwargs):
+    profile = LaunchConfiguration("dds_profile").perform(context) or os.path.join(
+        get_package_share_directory("dacsac_bringup"), "config", "fastdds_large_images.xml")
+    if profile == "none":
+        return []
+    return [SetEnvironmentVariable("FASTRTPS_DEFAULT_PROFILES_FILE", os.path.abspath(profile))]
+
+
 def generate_launch_description() -> LaunchDescription:
     return LaunchDescription([
         DeclareLaunchArgument("checkpoint", description="trainer checkpoint (.pt) or actor .safetensors"),
@@ -56,5 +67,9 @@ def generate_launch_description() -> LaunchDescription:
                               default_value=os.environ.get("DACSAC_DISCOVERY_RANGE", "LOCALHOST"),
                               description="ROS_AUTOMATIC_DISCOVERY_RANGE: LOCALHOST (default) or SUBNET"),
         SetEnvironmentVariable("ROS_AUTOMATIC_DISCOVERY_RANGE", LaunchConfiguration("discovery")),
+        DeclareLaunchArgument("dds_profile", default_value="",
+                              description="Fast DDS XML profile (default: config/fastdds_large_images.xml; "
+                                          "none = leave FASTRTPS_DEFAULT_PROFILES_FILE as it is)"),
+        OpaqueFunction(function=_dds_profile),
         OpaqueFunction(function=_nodes),
     ])

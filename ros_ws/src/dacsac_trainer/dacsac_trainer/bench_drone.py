@@ -11,9 +11,12 @@ driver and the flight controller in this process:
   odom               nav_msgs/Odometry with every frame, best effort
   goal               geometry_msgs/PoseStamped, latched
 
-Measured: the share of frames answered by a cmd_vel with the frame's stamp, the latency from publish
-to the answer's arrival (p50 / p99 / max, ms), then how long after the depth stream stops, and after
-the odometry stream stops, the first zero-velocity command arrives. Prints one JSON object;
+Both sides use the Fast DDS profile ``--dds-profile`` (default: dacsac_bringup's
+``fastdds_large_images.xml``; ``''`` for the Fast DDS defaults); ``--qos reliable`` makes the driver
+and the node reliable; ``--size`` changes the image. Measured: the share of frames answered by a
+cmd_vel with the frame's stamp, the latency from publish to the answer's arrival (p50 / p99 / max,
+ms), then how long after the depth stream stops, and after the odometry stream stops, the first
+zero-velocity command arrives. Prints one JSON object;
 ``--json PATH`` writes it too.
 """
 
@@ -35,9 +38,10 @@ import numpy as np
 
 REPO_ROOT = Path(__file__).resolve().parents[4]
 DRONE_YAML = REPO_ROOT / "ros_ws" / "src" / "dacsac_bringup" / "config" / "drone.yaml"
+DDS_PROFILE = REPO_ROOT / "ros_ws" / "src" / "dacsac_bringup" / "config" / "fastdds_large_images.xml"
 DEFAULT_CHECKPOINT = REPO_ROOT / "models" / "dacsac_env12_actor.safetensors"
 NS = 1_000_000_000
-WIDTH, HEIGHT, HFOV_DEG = 640, 480, 110.0
+HFOV_DEG = 110.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -45,15 +49,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--params-file", type=Path, default=DRONE_YAML, help="policy_node parameters")
     parser.add_argument("--rate", type=float, default=30.0, help="camera frame rate, Hz (default 30)")
     parser.add_argument("--seconds", type=float, default=10.0, help="measured streaming time (default 10)")
+    parser.add_argument("--size", default="640x480", help="image WIDTHxHEIGHT (default 640x480)")
+    parser.add_argument("--qos", choices=("best_effort", "reliable"), default="best_effort",
+                        help="driver publishers' reliability (reliable also sets the node's sensor_qos)")
+    parser.add_argument("--dds-profile", default=str(DDS_PROFILE),
+                        help="Fast DDS XML profile for both sides (default: the shipped large-image profile; "
+                             "'' = Fast DDS defaults)")
     parser.add_argument("--json", type=Path, help="also write the JSON report here")
 
 
-def render_frames(n: int, seed: int = 0) -> list[bytes]:
-    """``n`` 16UC1 640x480 frames of Env1 seen from the start, with 2 % noise, 3 % salt, 5 % holes."""
+def render_frames(n: int, width: int, height: int, seed: int = 0) -> list[bytes]:
+    """``n`` 16UC1 frames of Env1 seen from the start, with 2 % noise, 3 % salt, 5 % holes."""
     from uav_sim.depth import AnalyticDepthCamera, CameraConfig, DepthNoise
     from uav_sim.world import load_world
 
-    camera = AnalyticDepthCamera(load_world("env1"), CameraConfig(width=WIDTH, height=HEIGHT,
+    camera = AnalyticDepthCamera(load_world("env1"), CameraConfig(width=width, height=height,
                                                                    hfov_deg=HFOV_DEG, max_range=20.0))
     noise = DepthNoise(std_rel=0.02, dropout=0.03, holes=0.05)
     rng = np.random.default_rng(seed)
@@ -78,7 +88,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
     from sensor_msgs.msg import CameraInfo, Image
 
-    frames = render_frames(8)
+    width, height = (int(v) for v in args.size.lower().split("x"))
+    frames = render_frames(8, width, height)
+    if args.dds_profile:  # read when a participant is created: set before ours and the node's exist
+        os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(Path(args.dds_profile).resolve())
+    else:
+        os.environ.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
     domain = int(os.environ.get("ROS_DOMAIN_ID", "0"))
     namespace = f"/bench_drone_{os.getpid()}"
     env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE",
@@ -86,6 +101,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     log = tempfile.NamedTemporaryFile("w+", prefix="bench_drone_", suffix=".log", delete=False)  # noqa: SIM115
     node_cmd = [sys.executable, "-m", "dacsac_policy.policy_node", "--ros-args", "--params-file",
                 str(args.params_file), "-p", f"checkpoint:={args.checkpoint}", "-r", f"__ns:={namespace}"]
+    if args.qos == "reliable":
+        node_cmd += ["-p", "sensor_qos:=reliable"]
     proc = subprocess.Popen(node_cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
 
     context = rclpy.Context()
@@ -95,9 +112,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     executor.add_node(node)
     latched = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
                          durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
-    depth_pub = node.create_publisher(Image, "depth/image", qos_profile_sensor_data)
-    info_pub = node.create_publisher(CameraInfo, "depth/camera_info", qos_profile_sensor_data)
-    odom_pub = node.create_publisher(Odometry, "odom", qos_profile_sensor_data)
+    sensor = qos_profile_sensor_data if args.qos == "best_effort" else QoSProfile(
+        depth=5, reliability=QoSReliabilityPolicy.RELIABLE)
+    depth_pub = node.create_publisher(Image, "depth/image", sensor)
+    info_pub = node.create_publisher(CameraInfo, "depth/camera_info", sensor)
+    odom_pub = node.create_publisher(Odometry, "odom", sensor)
     goal_pub = node.create_publisher(PoseStamped, "goal", latched)
     sent: dict[int, float] = {}
     answers: list[tuple[float, int, float, float]] = []  # receive time, stamp, v, w
@@ -113,13 +132,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     goal_pub.publish(goal)
 
     info = CameraInfo()
-    info.width, info.height = WIDTH, HEIGHT
-    f = 0.5 * WIDTH / math.tan(math.radians(HFOV_DEG) / 2.0)
-    info.k = [f, 0.0, WIDTH / 2.0, 0.0, f, HEIGHT / 2.0, 0.0, 0.0, 1.0]
+    info.width, info.height = width, height
+    f = 0.5 * width / math.tan(math.radians(HFOV_DEG) / 2.0)
+    info.k = [f, 0.0, width / 2.0, 0.0, f, height / 2.0, 0.0, 0.0, 1.0]
     info.header.frame_id = "camera_optical"
     image = Image()
     image.header.frame_id = "camera_optical"
-    image.height, image.width, image.encoding, image.step = HEIGHT, WIDTH, "16UC1", 2 * WIDTH
+    image.height, image.width, image.encoding, image.step = height, width, "16UC1", 2 * width
     odom = Odometry()
     odom.header.frame_id, odom.child_frame_id = "odom", "base_link"
     odom.pose.pose.position.x, odom.pose.pose.position.z, odom.pose.pose.orientation.w = 1.0, 1.5, 1.0
@@ -201,10 +220,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         log.close()
         os.unlink(log.name)
     report.update({
-        "image": f"16UC1 {WIDTH}x{HEIGHT}, {HFOV_DEG:.0f} deg, best effort",
+        "image": f"16UC1 {width}x{height}, {HFOV_DEG:.0f} deg, {args.qos.replace('_', ' ')}",
         "rate_hz": args.rate,
         "checkpoint": str(args.checkpoint),
         "params_file": str(args.params_file),
+        "dds_profile": args.dds_profile or "Fast DDS defaults",
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
                     "load_avg_1m": round(os.getloadavg()[0], 2)},
     })
