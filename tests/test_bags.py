@@ -186,6 +186,11 @@ def test_offline_training_gives_a_checkpoint_eval_flies(collected: Path, tmp_pat
     assert data["episodes"] == EPISODES and data["transitions"] == sum(data["pool_sizes"].values())
     summary = json.loads((out / "summary.json").read_text())
     assert summary["total_updates"] == 300
+    from dacsac_trainer.checkpoint import read_checkpoint
+
+    for name in ("best.pt", "checkpoint.pt"):  # both resumable with the offline data (docs/offline.md)
+        ck = read_checkpoint(out / name)
+        assert ck["learner"]["buffers"] is not None and "offline_updates" in ck["extra"], name
     ev = _dacsac(
         "eval", str(out / "checkpoint.pt"), "--world", "env1", "--rounds", "2", "--out", str(tmp_path / "ev")
     )

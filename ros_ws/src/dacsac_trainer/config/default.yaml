@@ -1,26 +1,26 @@
 # DAC-SAC learner defaults (dacsac_trainer.config.TrainConfig). Every key is optional; unknown keys
-# are errors. [paper] = the DAC-SAC paper, [notes] = shared/NOTES.md calibration run, [sac] = SAC/DrQ
-# literature default, [cpu] = chosen for speed on the 2-core CPU (docs/learner.md).
+# are errors. [paper] = the DAC-SAC paper, [trial] = picked in an early compact-SAC prototype trial on
+# the 2-core CPU, [sac] = SAC/DrQ literature default, [cpu] = chosen for speed on the 2-core CPU (docs/learner.md).
 algo: sac                     # sac | td3 (baseline)
 action_mode: continuous       # continuous | discrete (SAC-Discrete: forward, left, right)
 seed: 0
 network:
   encoder:
-    input_size: 32            # px, square; env depth is area-downsampled to it [notes, cpu]
+    input_size: 32            # px, square; env depth is area-downsampled to it [trial, cpu]
     channels: [8, 16, 16, 32] # conv1..conv4 [cpu]
     attention: true           # false = "SAC without attention" baseline [paper Fig 16]
     attention_layout: late    # late: both attention layers on 4x4 maps; early: 8x8 then 4x4 [cpu]
     attention_reduction: 8    # Q/K channels = C / 8 (SAGAN)
     feature_dim: 64           # FC after the conv trunk
-    state_dim: 2              # heading state (cos, sin) appended after the FC [notes]
+    state_dim: 2              # heading state (cos, sin) appended after the FC [trial]
   hidden_dim: 128             # actor FC and Q-head width
-  actor_shares_encoder: true  # actor reads the critic's encoder output, detached [notes]
+  actor_shares_encoder: true  # actor reads the critic's encoder output, detached [trial]
   next_action_from_target_encoder: true   # a' for the TD target from target-encoder features [cpu]
 sac:
   gamma: 0.99                 # [sac]
   tau: 0.01                   # Polyak rate of the Q-head targets [sac]
   encoder_tau: 0.05           # Polyak rate of the target encoder [SAC-AE]
-  batch_size: 128             # [notes]
+  batch_size: 128             # [trial]
   critic_lr: 0.0003
   actor_lr: 0.0003
   alpha_lr: 0.0003
@@ -36,21 +36,27 @@ td3:
   exploration_noise: 0.1
 buffer:
   mode: dual                  # dual = DEBP [paper III.E], single = EBP ablation [paper Fig 15]
-  success_fraction: 0.3       # share of each batch from the success pool [notes: 25-50 %]
+  success_fraction: 0.3       # share of each batch from the success pool [trial: 25-50 %]
   success_capacity: 500000    # transitions
   failure_capacity: 500000
   depth_dtype: uint8          # uint8 | float16
 learning:
   delayed: true               # updates only when an episode ends [paper III.F]; false = every step
-  update_ratio: 0.5           # updates per env step [notes]
+  update_ratio: 0.5           # updates per env step [trial]
   warmup_steps: 1000          # random actions first (data acquisition stage) [paper IV.D]
   min_buffer: 256             # transitions before the first update
   max_updates_per_episode: null
 augment:
-  random_shift: false         # DrQ random shift, candidate for holding success [notes]
+  random_shift: false         # DrQ random shift, candidate for holding success [trial]
   pad: 2
 eval:
   every_episodes: 50          # deterministic evaluation during training; 0 = off
   episodes: 20
-  keep_best: true             # best.pt = best evaluation [notes, paper IV.I "best model"]
+  keep_best: true             # best.pt = best evaluation [trial, paper IV.I "best model"]
+offline:                      # dacsac train-offline, then dacsac train --resume on its checkpoint
+  bc_weight: 1.0              # clone term on the success pool's rows (TD3+BC form) [TD3+BC]
+  q_weight: 2.5               # TD3+BC lambda numerator [TD3+BC]
+  bc_decay_updates: 5000      # online: clone weight goes linearly to bc_final_weight over these updates
+  bc_final_weight: 0.5        # online, after the decay (0 = plain SAC: dipped to 0.48, docs/offline.md)
+  critic_warmup_updates: 500  # online: first updates train the critic only
 env: {}                       # overrides for uav_sim EnvConfig, e.g. {max_steps: 400}

@@ -3,8 +3,8 @@
 ``TrainConfig.from_yaml(path)`` reads a nested mapping with the field names below; unknown keys
 raise ``ConfigError``. ``config/default.yaml`` spells out every default. Baselines are switches of
 the same config (``BASELINES``), not copies: apply one with ``config.with_overrides(BASELINES[name])``.
-Source of each default: [paper] the DAC-SAC paper says so, [notes] shared/NOTES.md calibration run,
-[sac] the SAC / DrQ literature default.
+Source of each default: [paper] the DAC-SAC paper says so, [trial] picked in an early compact-SAC
+prototype trial on the 2-core CPU, [sac] the SAC / DrQ literature default.
 """
 
 from __future__ import annotations
@@ -26,10 +26,11 @@ class ConfigError(ValueError):
 
 @dataclass
 class NetworkConfig:
-    """encoder: see dacsac_policy.networks.EncoderConfig (32x32 input [notes: 35 vs 14 updates/s]).
+    """encoder: see dacsac_policy.networks.EncoderConfig (32x32 input [trial, cpu]:
+    faster updates than 64x64, see dacsac bench learner).
     hidden_dim: width of the actor FC layer and the Q heads.
     actor_shares_encoder: the actor reads the critic's encoder output, detached, instead of its own
-    encoder (halves update cost [notes]); False gives the actor its own encoder trained by the actor loss.
+    encoder (halves update cost [trial]); False gives the actor its own encoder trained by the actor loss.
     next_action_from_target_encoder: sample a' for the TD target from target-encoder features (saves one
     encoder pass per update) instead of the online encoder's."""
 
@@ -73,7 +74,7 @@ class TD3Config:
 @dataclass
 class BufferConfig:
     """mode: "dual" (DEBP: success and failure pools [paper]) or "single" (EBP ablation).
-    success_fraction: share of each batch drawn from the success pool [notes: 25-50 %].
+    success_fraction: share of each batch drawn from the success pool [trial: 25-50 %].
     Capacities in transitions; depth is stored at network resolution as depth_dtype ("uint8" =
     1 KiB per 32x32 frame, frames shared between consecutive transitions)."""
 
@@ -108,11 +109,28 @@ class AugmentConfig:
 
 @dataclass
 class EvalConfig:
-    """Periodic deterministic evaluation during ``dacsac train``; keep_best saves best.pt [notes]."""
+    """Periodic deterministic evaluation during ``dacsac train``; keep_best saves best.pt [trial]."""
 
     every_episodes: int = 50
     episodes: int = 20
     keep_best: bool = True
+
+
+@dataclass
+class OfflineConfig:
+    """``dacsac train-offline`` (SAC + success-pool behaviour cloning, bags/offline.py) and the online
+    fine-tuning that ``dacsac train --resume`` runs on an offline checkpoint (docs/offline.md).
+    bc_weight: weight of the clone term; q_weight: TD3+BC's lambda numerator. Online, the clone term's
+    weight goes linearly from bc_weight to bc_final_weight over the first bc_decay_updates online
+    updates and stays there (bc_decay_updates 0: bc_final_weight from the first online update;
+    bc_final_weight 0: plain SAC after the decay), and the first critic_warmup_updates online updates
+    train the critic only (actor and temperature frozen)."""
+
+    bc_weight: float = 1.0
+    q_weight: float = 2.5
+    bc_decay_updates: int = 5000
+    bc_final_weight: float = 0.5
+    critic_warmup_updates: int = 500
 
 
 @dataclass
@@ -130,6 +148,7 @@ class TrainConfig:
     learning: LearningConfig = field(default_factory=LearningConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
+    offline: OfflineConfig = field(default_factory=OfflineConfig)
     env: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -152,6 +171,11 @@ class TrainConfig:
             raise ConfigError("learning.update_ratio must be >= 0")
         if self.sac.batch_size < 1:
             raise ConfigError("sac.batch_size must be >= 1")
+        o = self.offline
+        if o.bc_weight < 0 or o.bc_final_weight < 0 or o.q_weight <= 0:
+            raise ConfigError("offline.bc_weight and bc_final_weight must be >= 0, offline.q_weight > 0")
+        if o.bc_decay_updates < 0 or o.critic_warmup_updates < 0:
+            raise ConfigError("offline.bc_decay_updates and offline.critic_warmup_updates must be >= 0")
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)

@@ -229,6 +229,17 @@ class Learner:
     def ready(self) -> bool:
         return len(self.pool) >= max(self.config.learning.min_buffer, 1)
 
+    def sample_batch(self) -> dict[str, torch.Tensor]:
+        """One DEBP batch. An agent with ``uses_success_mask`` (bags/offline.py's clone term) also gets
+        ``bc_mask``: 1 on the rows drawn from the success pool (they come first), else 0."""
+        n = self.config.sac.batch_size
+        batch = self.pool.sample(n, self.rng)
+        if getattr(self.agent, "uses_success_mask", False):
+            mask = torch.zeros(n)
+            mask[: self.pool.split(n).get("success", 0)] = 1.0
+            batch["bc_mask"] = mask
+        return batch
+
     def _run_updates(self, steps: int) -> UpdateStats:
         self._credit += steps * self.config.learning.update_ratio
         n = int(self._credit)
@@ -245,8 +256,7 @@ class Learner:
         sums: dict[str, float] = {}
         counts: dict[str, int] = {}
         for _ in range(n):
-            batch = self.pool.sample(self.config.sac.batch_size, self.rng)
-            for k, v in self.agent.update(batch).items():
+            for k, v in self.agent.update(self.sample_batch()).items():
                 sums[k] = sums.get(k, 0.0) + v
                 counts[k] = counts.get(k, 0) + 1
         self.total_updates += n

@@ -3,8 +3,15 @@
 Writes to --out: progress.csv (one row per episode), TensorBoard scalars (tb/), reward_curve.png
 (raw and smoothed cumulative reward per episode, like the paper's Figs 15-19), last.pt every
 --checkpoint-every episodes and at the end, best.pt (highest periodic evaluation success rate) and
-summary.json. --world takes a world name or YAML path, a comma list (episodes cycle through it),
-and ``random`` (a freshly generated solvable world per episode); --order sets the obstacle order.
+summary.json; eval.csv lists the periodic evaluations. --world takes a world name or YAML path, a
+comma list (episodes cycle through it), and ``random`` (a freshly generated solvable world per
+episode); --order sets the obstacle order.
+
+--resume continues a checkpoint with its own config; --seed and the ``eval`` and ``offline`` sections of
+--config still apply (a new seed reseeds the learner's generators: no longer the same run bit for bit).
+A checkpoint of ``dacsac train-offline`` is fine-tuned online (bags/offline.py ``finetune_agent``: its
+pools kept, critic warm-up, the clone term fading over ``offline.bc_decay_updates``), evaluated once
+before the first online episode (episode 0 in eval.csv), and its offline best is not carried over.
 """
 
 from __future__ import annotations
@@ -22,13 +29,16 @@ import numpy as np
 import torch
 
 from dacsac_trainer.checkpoint import load_learner, save_checkpoint
-from dacsac_trainer.config import BASELINES, TrainConfig, load_config
+from dacsac_trainer.config import BASELINES, ConfigError, TrainConfig, load_config
 from dacsac_trainer.learner import Learner
 from dacsac_trainer.runlog import CSV_FIELDS, RunLog, plot_rewards, smooth
 from dacsac_trainer.transition import Transition
 
 __all__ = ["CSV_FIELDS", "EpisodeResult", "WorldCycle", "evaluate_learner", "main", "make_env",
-           "periodic_evaluation", "plot_rewards", "run_episode", "smooth"]
+           "periodic_evaluation", "plot_rewards", "resume_config", "run_episode", "smooth"]
+
+EVAL_FIELDS = ["episode", "success_rate", "mean_reward", "seconds"]
+RESUME_SECTIONS = ("eval", "offline")  # what a --config changes in a resumed checkpoint's config
 
 @dataclass
 class EpisodeResult:
@@ -140,6 +150,25 @@ class WorldCycle:
         return opts["world"], opts["obstacle_order"]
 
 
+def resume_config(cfg: TrainConfig, config_path: str | Path | None, seed: int | None) -> TrainConfig:
+    """A resumed checkpoint's config with ``seed`` and the ``eval`` / ``offline`` sections of the YAML
+    at ``config_path`` applied (other sections of it are ignored: the networks and pools are built)."""
+    over: dict[str, Any] = {}
+    if config_path is not None:
+        import yaml
+
+        try:
+            data = yaml.safe_load(Path(config_path).read_text()) or {}
+        except (OSError, yaml.YAMLError) as exc:
+            raise ConfigError(f"cannot read config {config_path}: {exc}") from exc
+        if not isinstance(data, dict):
+            raise ConfigError(f"config {config_path} must be a mapping at the top level")
+        over.update({k: data[k] for k in RESUME_SECTIONS if k in data})
+    if seed is not None:
+        over["seed"] = int(seed)
+    return cfg.with_overrides(over) if over else cfg
+
+
 def make_env(cfg: TrainConfig, world: Any, order: str | None, seed: int) -> Any:
     from uav_sim.env import CorridorEnv, EnvConfig
 
@@ -157,7 +186,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--baseline", choices=sorted(BASELINES), help="switch to a baseline (td3, ebp, ...)")
     parser.add_argument("--out", type=Path, default=Path("runs/train"), help="output directory")
     parser.add_argument("--seed", type=int, default=None, help="overrides the config seed")
-    parser.add_argument("--resume", type=Path, help="continue from a checkpoint (its config is used)")
+    parser.add_argument(
+        "--resume",
+        type=Path,
+        help="continue from a checkpoint (its config, with --seed and --config's eval/offline sections); "
+        "a train-offline checkpoint is fine-tuned online",
+    )
     parser.add_argument("--checkpoint-every", type=int, default=50, help="write last.pt every N episodes")
     parser.add_argument("--no-buffers", action="store_true", help="leave the pools out of checkpoints")
     parser.add_argument(
@@ -175,9 +209,24 @@ def main(args: argparse.Namespace) -> int:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     extra: dict[str, Any] | None = None
+    offline_updates: int | None = None
     if args.resume:
         learner, extra = load_learner(args.resume)
-        cfg = learner.config
+        try:
+            cfg = resume_config(learner.config, args.config, args.seed)
+        except ConfigError as exc:
+            print(f"dacsac train: {exc}", file=sys.stderr)
+            return 2
+        if cfg.seed != learner.config.seed:
+            learner.seed = cfg.seed
+            learner.gen.manual_seed(cfg.seed)
+            learner.rng = np.random.default_rng(cfg.seed)
+        learner.config = learner.agent.cfg = cfg
+        from dacsac_trainer.bags.offline import finetune_agent, is_offline_checkpoint
+
+        if is_offline_checkpoint(extra) and cfg.algo == "sac" and cfg.action_mode == "continuous":
+            offline_updates = int(extra["offline_updates"])  # type: ignore[index]
+            finetune_agent(learner, offline_updates)
     else:
         cfg = load_config(args.config, args.baseline)
         if args.seed is not None:
@@ -187,12 +236,20 @@ def main(args: argparse.Namespace) -> int:
     env = make_env(cfg, world0, order0, cfg.seed)
     if not args.resume:
         learner = Learner.from_env(env, cfg)
-    log = RunLog(out, tensorboard=not args.no_tensorboard)
+    log = RunLog(out, tensorboard=not args.no_tensorboard, csv_logs=["eval.csv"])
     if log.tb_error:
         print(f"dacsac train: no TensorBoard logs: {log.tb_error}", file=sys.stderr)
     log.write_json("config.json", cfg.to_dict())
     start = log.start(extra)
     best = float((extra or {}).get("best_success", -1.0))
+    if offline_updates is not None and start == 0:
+        best = -1.0  # the offline phase's best is not this run's; episode 0 evaluates where it starts
+        ev = periodic_evaluation(learner, env, 0, best, out, seed=10_000_000 - 1000,
+                                 options=worlds.options(0)[1])
+        if ev is not None:
+            log.log_evaluation(0, ev["success_rate"], ev["mean_reward"])
+            log.append_csv("eval.csv", EVAL_FIELDS, ev)
+            best = ev["success_rate"] if ev.get("best") else best
     from tqdm import tqdm
 
     bar = tqdm(range(start, args.episodes), initial=start, total=args.episodes, disable=args.quiet, unit="ep")
@@ -213,10 +270,13 @@ def main(args: argparse.Namespace) -> int:
                                  options=worlds.options(0)[1])
         if ev is not None:
             log.log_evaluation(ep + 1, ev["success_rate"], ev["mean_reward"])
+            log.append_csv("eval.csv", EVAL_FIELDS, ev)
             if ev.get("best"):
                 best = ev["success_rate"]
         if (ep + 1) % max(1, args.checkpoint_every) == 0 or ep + 1 == args.episodes:
             state = {"episode": ep + 1, "best_success": best, **log.history()}
+            if offline_updates is not None:
+                state["offline_updates"] = offline_updates  # a resume continues the fine-tuning schedule
             save_checkpoint(learner, out / "last.pt", include_buffers=not args.no_buffers, extra=state)
     log.close()
     log.plot(f"{cfg.algo} on {args.world}")

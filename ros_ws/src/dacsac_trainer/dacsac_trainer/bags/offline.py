@@ -15,9 +15,13 @@ actor imitates flights that arrived and never the random or crashing ones. ``--a
 term) is there to show the over-estimation. The critic, targets, temperature and encoder are SAC's,
 unchanged.
 
-The result is an ordinary checkpoint (``checkpoint.pt``, the pools included, and ``best.pt`` of the
-periodic evaluation): ``dacsac eval`` flies it, ``dacsac train --resume`` and ``dacsac ros-train
---resume`` fine-tune it online (plain SAC then; the offline data stays in the pools).
+The result is an ordinary checkpoint (``checkpoint.pt`` and ``best.pt`` of the periodic evaluation,
+both with the pools, ``extra["offline_updates"]`` marking them offline): ``dacsac eval`` flies it,
+``dacsac train --resume`` fine-tunes it online (:func:`finetune_agent`): the offline data stays in the
+DEBP pools, the first ``offline.critic_warmup_updates`` online updates train the critic only, and the
+clone term (on the success pool's rows, offline and online arrivals alike) goes linearly from
+``offline.bc_weight`` to ``offline.bc_final_weight`` over ``offline.bc_decay_updates`` online updates
+and stays there (:func:`bc_weight_at`; a final weight of 0 is plain SAC after the decay).
 Run files (``dacsac_trainer.runlog.RunLog``): ``config.json``, ``offline.csv`` (losses, Q, evaluation
 per block of updates), TensorBoard scalars, ``summary.json``, ``data.json`` (what the bags held).
 """
@@ -36,7 +40,7 @@ import torch
 from dacsac_trainer.bags.reader import BagError, EpisodeReader
 from dacsac_trainer.bags.tools import add_drone_arguments, drone_rules
 from dacsac_trainer.checkpoint import save_checkpoint
-from dacsac_trainer.config import load_config
+from dacsac_trainer.config import TrainConfig, load_config
 from dacsac_trainer.learner import Learner
 from dacsac_trainer.runlog import RunLog
 from dacsac_trainer.sac import SAC
@@ -55,33 +59,78 @@ OFFLINE_FIELDS = [
 ]
 
 
+def bc_weight_at(weight: float, decay_updates: int, online_updates: int, final: float = 0.0) -> float:
+    """The clone term's weight at online update ``online_updates`` (0, 1, ...) after an offline phase:
+    ``weight`` going linearly to ``final`` over ``decay_updates`` updates, then ``final``
+    (``decay_updates`` 0: ``final`` at once)."""
+    if decay_updates <= 0 or online_updates >= decay_updates:
+        return float(final)
+    frac = max(0, online_updates) / decay_updates
+    return float(weight) + (float(final) - float(weight)) * frac
+
+
 class OfflineSAC(SAC):
     """SAC whose actor step adds the clone term on the batch rows flagged ``bc_mask`` (module doc).
 
     SAC's own actor step runs unchanged; two hooks add to it: ``_actor_features`` keeps the features
     the actor head reads, ``_step`` adds ``bc_weight * mean|Q| / q_weight * BC`` to the actor loss. That
     is TD3+BC's ``lam Q - BC`` divided by ``lam`` (Adam is invariant to the scale of a loss), with mean|Q|
-    a running mean over the critic's recent batches."""
+    a running mean over the critic's recent batches.
 
+    Offline (``online_from`` None) the weight is ``bc_weight`` throughout. Online (``online_from`` = the
+    update count the offline phase ended at) it is :func:`bc_weight_at` of the online updates so far,
+    and the first ``critic_warmup_updates`` online updates skip the actor and temperature steps."""
+
+    uses_success_mask = True  # Learner.sample_batch adds bc_mask
     bc_weight = 1.0
     q_weight = 2.5
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
-        self._q_scale = 1.0
+        self._q_scale: float | None = None
         self._afeat: torch.Tensor | None = None
         self._bc = 0.0
+        self.online_from: int | None = None
+        self.bc_decay_updates = 0
+        self.bc_final_weight = 0.0
+        self.critic_warmup_updates = 0
+
+    def online_updates(self) -> int:
+        return 0 if self.online_from is None else self.updates - self.online_from
+
+    def current_bc_weight(self) -> float:
+        if self.online_from is None:
+            return self.bc_weight
+        u = self.online_updates()
+        return bc_weight_at(self.bc_weight, self.bc_decay_updates, u, self.bc_final_weight)
 
     def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
         self._batch = batch
+        self._bc = 0.0
+        weight = self.current_bc_weight()
         stats = super().update(batch)
-        self._q_scale = (
-            0.99 * self._q_scale + 0.01 * abs(stats["q_mean"])
-            if self.updates > 1
-            else max(abs(stats["q_mean"]), 1e-3)
-        )
+        q = abs(stats["q_mean"])
+        self._q_scale = max(q, 1e-3) if self._q_scale is None else 0.99 * self._q_scale + 0.01 * q
         stats["bc_loss"] = self._bc
+        stats["bc_weight"] = weight
         return stats
+
+    def _update_actor(
+        self, obs: torch.Tensor, st: torch.Tensor | None, feat: torch.Tensor
+    ) -> dict[str, float]:
+        if self.online_from is not None and self.online_updates() < self.critic_warmup_updates:
+            return {}  # online critic warm-up: the actor keeps its offline policy
+        return super()._update_actor(obs, st, feat)
+
+    def state_dict(self) -> dict[str, Any]:
+        d = super().state_dict()
+        d["bc_q_scale"] = -1.0 if self._q_scale is None else float(self._q_scale)
+        return d
+
+    def load_state_dict(self, d: dict[str, Any]) -> None:
+        super().load_state_dict(d)
+        q = float(d.get("bc_q_scale", -1.0))
+        self._q_scale = None if q < 0 else q
 
     def _actor_features(
         self, obs: torch.Tensor, state: torch.Tensor | None, critic_feat: torch.Tensor
@@ -90,7 +139,8 @@ class OfflineSAC(SAC):
         return self._afeat
 
     def _step(self, opt: torch.optim.Optimizer, loss: torch.Tensor, params: list[Any]) -> None:
-        if opt is self.actor_opt and self.bc_weight > 0 and self._afeat is not None:
+        weight = self.current_bc_weight()
+        if opt is self.actor_opt and weight > 0 and self._afeat is not None:
             batch = self._batch
             err = (
                 (self.actor.deterministic(self._afeat) - self.actor.to_normalized(batch["action"])) ** 2
@@ -98,7 +148,8 @@ class OfflineSAC(SAC):
             mask = batch.get("bc_mask")
             bc = err.mean() if mask is None else (err * mask).sum() / mask.sum().clamp_min(1.0)
             self._bc = float(bc.detach())
-            loss = loss + self.bc_weight * max(self._q_scale, 1e-3) / self.q_weight * bc
+            q_scale = 1.0 if self._q_scale is None else max(self._q_scale, 1e-3)
+            loss = loss + weight * q_scale / self.q_weight * bc
         super()._step(opt, loss, params)
 
 
@@ -134,16 +185,41 @@ def load_bags(learner: Learner, bags: list[Path], rules: Any, force_drone: bool 
     }
 
 
-def offline_update(learner: Learner, use_mask: bool) -> dict[str, float]:
-    """One update on a DEBP batch; the success pool's rows carry the clone mask."""
-    n = learner.config.sac.batch_size
-    batch = learner.pool.sample(n, learner.rng)
-    if use_mask:
-        k = learner.pool.split(n).get("success", 0)
-        mask = torch.zeros(n)
-        mask[:k] = 1.0
-        batch["bc_mask"] = mask
-    return learner.agent.update(batch)
+def offline_update(learner: Learner) -> dict[str, float]:
+    """One update on a DEBP batch; the success pool's rows carry the clone mask (Learner.sample_batch)."""
+    return learner.agent.update(learner.sample_batch())
+
+
+def save_offline_checkpoint(
+    learner: Learner, path: Path, offline_updates: int, extra: dict[str, Any] | None = None
+) -> Path:
+    """An offline checkpoint: the pools included (online fine-tuning keeps the offline data in them),
+    at episode 0, marked with ``offline_updates`` (where :func:`finetune_agent` starts counting)."""
+    info = {**(extra or {}), "episode": 0, "offline_updates": int(offline_updates)}
+    info.update(rewards=[], successes=[])
+    return save_checkpoint(learner, path, include_buffers=True, extra=info)
+
+
+def is_offline_checkpoint(extra: dict[str, Any] | None) -> bool:
+    """A checkpoint written by train-offline (or by a fine-tuning run resumed from one)."""
+    return bool(extra) and "offline_updates" in extra  # type: ignore[operator]
+
+
+def finetune_agent(learner: Learner, offline_updates: int, cfg: TrainConfig | None = None) -> OfflineSAC:
+    """Swap the learner's SAC agent (just loaded from an offline checkpoint) for an :class:`OfflineSAC`
+    with the same state whose clone weight and critic warm-up follow ``cfg.offline`` (default: the
+    learner's config), counted from update ``offline_updates`` (where the offline phase ended)."""
+    cfg = cfg or learner.config
+    agent = OfflineSAC(cfg, learner.actor_config, learner.gen)
+    agent.load_state_dict(learner.agent.state_dict())
+    agent.bc_weight = cfg.offline.bc_weight
+    agent.q_weight = cfg.offline.q_weight
+    agent.bc_decay_updates = cfg.offline.bc_decay_updates
+    agent.bc_final_weight = cfg.offline.bc_final_weight
+    agent.critic_warmup_updates = cfg.offline.critic_warmup_updates
+    agent.online_from = int(offline_updates)
+    learner.agent = agent
+    return agent
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -153,8 +229,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--updates", type=int, default=20000, help="gradient updates (default 20000)")
     parser.add_argument("--algo", choices=ALGOS, default="sac-bc", help="sac-bc (default) or plain sac")
-    parser.add_argument("--bc-weight", type=float, default=1.0, help="weight of the clone term")
-    parser.add_argument("--q-weight", type=float, default=2.5, help="TD3+BC lambda numerator")
+    parser.add_argument(
+        "--bc-weight", type=float, default=None, help="weight of the clone term (default offline.bc_weight)"
+    )
+    parser.add_argument(
+        "--q-weight", type=float, default=None, help="TD3+BC lambda numerator (default offline.q_weight)"
+    )
     parser.add_argument(
         "--config",
         help="learner YAML (default config/default.yaml); its env section must "
@@ -176,14 +256,18 @@ def main(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     if args.seed is not None:
         cfg = cfg.with_overrides({"seed": args.seed})
+    over = {k: v for k, v in (("bc_weight", args.bc_weight), ("q_weight", args.q_weight)) if v is not None}
+    if args.algo == "sac":
+        over["bc_weight"] = 0.0
+    cfg = cfg.with_overrides({"offline": over})  # the checkpoint's config carries what was used
     if cfg.action_mode != "continuous" or cfg.algo != "sac":
         print("train-offline: needs a continuous SAC config", file=sys.stderr)
         return 2
     env = make_env(cfg, args.eval_world, None, cfg.seed)
     learner = Learner.from_env(env, cfg)
     learner.agent = OfflineSAC(cfg, learner.actor_config, learner.gen)
-    learner.agent.bc_weight = args.bc_weight if args.algo == "sac-bc" else 0.0
-    learner.agent.q_weight = args.q_weight
+    learner.agent.bc_weight = cfg.offline.bc_weight
+    learner.agent.q_weight = cfg.offline.q_weight
     out: Path = args.out
     log = RunLog(out, tensorboard=not args.no_tensorboard, csv_logs=["offline.csv"])
     log.start(None)
@@ -192,9 +276,8 @@ def main(args: argparse.Namespace) -> int:
         {
             **cfg.to_dict(),
             "offline": {
+                **cfg.to_dict()["offline"],
                 "algo": args.algo,
-                "bc_weight": args.bc_weight,
-                "q_weight": args.q_weight,
                 "updates": args.updates,
                 "bags": [str(b) for b in args.bags],
             },
@@ -226,13 +309,12 @@ def main(args: argparse.Namespace) -> int:
     block = max(1, min(args.eval_every or args.updates, args.updates))
     done = 0
     t_train = time.perf_counter()
-    use_mask = args.algo == "sac-bc"
     while done < args.updates:
         n = min(block, args.updates - done)
         sums: dict[str, float] = {}
         tb = time.perf_counter()
         for _ in range(n):
-            for k, v in offline_update(learner, use_mask).items():
+            for k, v in offline_update(learner).items():
                 sums[k] = sums.get(k, 0.0) + v
         done += n
         learner.total_updates += n
@@ -244,12 +326,7 @@ def main(args: argparse.Namespace) -> int:
             row.update(eval_success=ev["success_rate"], eval_reward=round(ev["mean_reward"], 3))
             if ev["success_rate"] > best:
                 best = ev["success_rate"]
-                save_checkpoint(
-                    learner,
-                    out / "best.pt",
-                    include_buffers=False,
-                    extra={"episode": 0, "offline_updates": done, **ev},
-                )
+                save_offline_checkpoint(learner, out / "best.pt", done, ev)
             if log.tb is not None:
                 log.tb.add_scalar("eval/success_rate", ev["success_rate"], done)
         if log.tb is not None:
@@ -258,12 +335,7 @@ def main(args: argparse.Namespace) -> int:
                     log.tb.add_scalar(f"offline/{k}", v, done)
         log.append_csv("offline.csv", OFFLINE_FIELDS, row)
         print("train-offline: " + json.dumps(row), file=sys.stderr, flush=True)
-    save_checkpoint(
-        learner,
-        out / "checkpoint.pt",
-        include_buffers=True,
-        extra={"episode": 0, "best_success": best, "offline_updates": done, "rewards": [], "successes": []},
-    )
+    save_offline_checkpoint(learner, out / "checkpoint.pt", done, {"best_success": best})
     log.close()
     summary = log.write_summary(
         best_eval_success=best,
