@@ -10,6 +10,7 @@ import itertools
 import math
 import os
 import subprocess
+import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -458,45 +459,25 @@ def test_best_effort_driver_camera_info_and_stale_odometry(ros, tmp_path: Path) 
     assert node.alive(), node.output()
 
 
-def test_large_image_profile_answers_every_best_effort_frame(ros_env: dict[str, str], tmp_path: Path,
-                                                            monkeypatch: pytest.MonkeyPatch) -> None:
-    """With the shipped Fast DDS profile (large shared-memory segment) a best-effort 640x480 16UC1
-    stream is not lost in fragments: each of 20 frames sent at 10 Hz gets its answer."""
-    from rclpy.qos import qos_profile_sensor_data
+def test_large_image_profile_answers_every_best_effort_frame(ros_env: dict[str, str], tmp_path: Path) -> None:
+    """drone.yaml + the shipped Fast DDS profile against a best-effort 640x480 16UC1 driver
+    (dacsac bench drone, its own process: Fast DDS reads the profile once per process): every frame
+    is answered, non-zero; without the profile (Fast DDS defaults) frames are lost in fragments."""
+    import json
 
-    profile = REPO_ROOT / "ros_ws/src/dacsac_bringup/config/fastdds_large_images.xml"
-    monkeypatch.setenv("FASTRTPS_DEFAULT_PROFILES_FILE", str(profile))  # our participant
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    env = {**ros_env, "FASTRTPS_DEFAULT_PROFILES_FILE": str(profile)}  # the node's
-    ckpt = tmp_path / "actor.safetensors"
-    ckpt.write_bytes(payload(seed=4, version=7))
-    namespace = f"/policy_profile_{os.getpid()}_{next(_counter)}"
-    client = Client(int(env["ROS_DOMAIN_ID"]), "client", namespace)
-    client.listen(True)
-    node = NodeProcess(_command(), PARAMS_FILE, {"mode": "realtime", "checkpoint": str(ckpt)}, env,
-                       tmp_path / "node.log", namespace)
-    try:
-        client.depth_pub = client.node.create_publisher(Image, "depth/image", qos_profile_sensor_data)
-        client.odom_pub = client.node.create_publisher(Odometry, "odom", qos_profile_sensor_data)
-        client.publish_goal(50.0, 0.0)
-        mm = np.linspace(800, 9000, 640, dtype=np.float32)[None].repeat(480, axis=0).astype(np.uint16)
-        deadline = time.monotonic() + 40
-        while not client.cmds and time.monotonic() < deadline:  # discovery
-            key = time.time_ns()
-            client.publish_odom(key)
-            client.publish_depth(key, image=mm)
-            client.spin_for(0.2)
-        assert client.cmds, "no answer: " + node.output()
-        keys = []
-        for _ in range(20):
-            keys.append(time.time_ns())
-            client.publish_odom(keys[-1])
-            client.publish_depth(keys[-1], image=mm)
-            client.spin_for(0.1)
-        client.spin_for(0.5)
-        lost = [k for k in keys if not client.answers(k)]
-        assert not lost, f"{len(lost)} of 20 best-effort frames lost with the large-image profile"
-        assert all(not is_zero(client.answers(k)[0]) for k in keys)
-    finally:
-        client.close()
-        node.stop()
+    def bench(*extra: str) -> dict[str, Any]:
+        out = tmp_path / f"bench{len(extra)}.json"
+        cmd = [sys.executable, "-m", "dacsac_trainer.cli", "bench", "drone", "--seconds", "2", "--rate", "10",
+               "--json", str(out), *extra]
+        res = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=180)
+        assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-3000:]
+        return json.loads(out.read_text())
+
+    shipped = bench()
+    assert shipped["dds_profile"].endswith("fastdds_large_images.xml")
+    assert shipped["frames_answered"] == shipped["frames_published"] == shipped["nonzero_answers"], shipped
+    assert shipped["zero_after_depth_stop_s"] is not None and shipped["zero_after_odom_stop_s"] is not None
+    # the bound of the flight profile is 0.35 s (timeout + watchdog period); allow a loaded CI machine more
+    assert shipped["zero_after_depth_stop_s"] < 1.0 and shipped["zero_after_odom_stop_s"] < 1.0, shipped
+    defaults = bench("--dds-profile", "")
+    assert defaults["frames_answered"] < defaults["frames_published"], "defaults lost nothing: test is moot"
