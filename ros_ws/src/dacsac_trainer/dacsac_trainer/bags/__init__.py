@@ -7,6 +7,7 @@
 - ``recorder``: the ``bag_recorder`` node (raw subscriptions, no decode) and ``dacsac record``;
 - ``reader``: tolerant reading (a truncated file is read up to its last whole chunk) and the rebuilding
   of episodes and transitions, for bags of this stack and for real-drone bags without ``step_info``;
-- ``tools``: ``dacsac bag info | reindex | export``; ``collect``: ``dacsac collect``;
+- ``tools``: ``dacsac bag info | reindex | export``; ``minari_export``: ``export --format minari`` (a
+  local Minari dataset); ``collect``: ``dacsac collect``;
   ``offline``: ``dacsac train-offline``; ``bench``: ``dacsac bench bags``.
 """

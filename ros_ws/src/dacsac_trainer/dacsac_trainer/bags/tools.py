@@ -6,7 +6,8 @@ with its file and topic. ``reindex`` rewrites a bag whose files lack their summa
 ``metadata.yaml`` is missing (a recorder killed with SIGKILL) into a complete bag: every readable message
 is copied as it is (raw bytes, same log times) with rosbags' writer; the original goes to ``BAG.orig``.
 ``export`` writes the rebuilt transitions as a D4RL-style ``.npz`` (observations at network size,
-actions, rewards, terminals, timeouts, next_observations, success per transition).
+actions, rewards, terminals, timeouts, next_observations, success per transition), or with
+``--format minari`` a local Minari dataset (:mod:`dacsac_trainer.bags.minari_export`).
 """
 
 from __future__ import annotations
@@ -267,16 +268,50 @@ def export_npz(
 
 def add_export_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("bags", nargs="+", type=Path, help="bag folder(s) or .mcap file(s)")
-    parser.add_argument("--out", type=Path, required=True, help=".npz file to write")
+    parser.add_argument(
+        "--format",
+        choices=("npz", "minari"),
+        default="npz",
+        help="npz: D4RL-style arrays (--out); minari: a local Minari dataset dacsac/NAME-v0 (depth in m)",
+    )
+    parser.add_argument("--out", type=Path, help=".npz file to write (--format npz)")
     parser.add_argument("--input-size", type=int, default=32, help="depth side at network size (px)")
+    g = parser.add_argument_group("--format minari")
+    g.add_argument("--name", help="dataset name (id dacsac/NAME-v0) or a whole id; default: first bag's name")
+    g.add_argument(
+        "--minari-root",
+        type=Path,
+        help="datasets folder; default: $MINARI_DATASETS_PATH, else ~/.minari/datasets",
+    )
+    g.add_argument("--max-range", type=float, default=20.0, help="depth clip and space bound (m)")
+    g.add_argument("--author", help="dataset author (Minari metadata)")
+    g.add_argument("--author-email", help="author's e-mail (Minari metadata)")
+    g.add_argument("--code-permalink", help="link to the code that made the data (Minari metadata)")
     add_drone_arguments(parser)
 
 
 def export_main(args: argparse.Namespace) -> int:
     try:
-        res = export_npz(
-            list(args.bags), args.out, drone_rules(args), args.input_size, force_drone=args.drone
-        )
+        if getattr(args, "format", "npz") == "minari":
+            from dacsac_trainer.bags.minari_export import export_minari
+
+            res = export_minari(
+                list(args.bags),
+                args.name or Path(args.bags[0]).stem,
+                drone_rules(args),
+                root=args.minari_root,
+                max_range_m=args.max_range,
+                force_drone=args.drone,
+                author=args.author,
+                author_email=args.author_email,
+                code_permalink=args.code_permalink,
+            )
+        elif args.out is None:
+            raise ValueError("--out is needed with --format npz")
+        else:
+            res = export_npz(
+                list(args.bags), args.out, drone_rules(args), args.input_size, force_drone=args.drone
+            )
     except (BagError, ValueError) as exc:
         print(f"bag export: {exc}", file=sys.stderr)
         return 2
@@ -292,7 +327,7 @@ BAG_COMMANDS = [
         reindex_main,
         "repair a killed recorder's bag (summary, metadata.yaml)",
     ),
-    ("export", add_export_arguments, export_main, "transitions as a D4RL-style .npz"),
+    ("export", add_export_arguments, export_main, "transitions as a D4RL-style .npz or a Minari dataset"),
 ]
 
 
