@@ -227,3 +227,40 @@ def test_drone_rules_split_label_and_reward_by_hand(tmp_path: Path) -> None:
     assert eps[1].transitions[-1].terminated and eps[1].transitions[-1].reward < -25  # collision -30
     assert [float(a) for a in eps[0].transitions[1].action] == pytest.approx([1.0, 0.1])
     assert len(frames) == 19
+
+
+def test_drone_episode_starts_at_its_first_commanded_frame(tmp_path: Path) -> None:
+    """Frames nothing answers before the next image (a camera streaming before the flight, a simulator's
+    own episode 0 waiting for its first reset) start no episode; a command recorded after its frame
+    was used (but before the next frame's stamp) still counts."""
+    store = typestore()
+    bag = tmp_path / "idle"
+    goal = (20.0, 0.0, 1.5)
+    with BagWriter(bag) as w:
+        c_img = w.add_connection("/d/depth/image", "sensor_msgs/msg/Image", typestore=store)
+        c_odom = w.add_connection("/d/odom", "nav_msgs/msg/Odometry", typestore=store)
+        c_cmd = w.add_connection("/d/cmd_vel", "geometry_msgs/msg/TwistStamped", typestore=store)
+        t = 100 * NS
+        for _ in range(3):  # the drone waits on the ground: no command answers these frames
+            w.write(c_odom, t, odom(t, 0.0, 0.0, 1.5, 0.0))
+            w.write(c_img, t, image(t, 4.0))
+            t += NS // 10
+        late = None
+        for k in range(11):  # then flies to x = 20; the first command comes after the next odometry
+            w.write(c_odom, t, odom(t, 2.0 * k, 0.0, 1.5, 0.0))
+            if late is not None:
+                w.write(c_cmd, t + 1000, late)
+                late = None
+            w.write(c_img, t, image(t, 5.0))
+            if k == 0:
+                late = cmd(t, 1.0, 0.0)
+            else:
+                w.write(c_cmd, t + 1000, cmd(t, 1.0, 0.0))
+            t += NS if k == 0 else NS // 10
+    reader = EpisodeReader(
+        [bag], drone=DroneRules(goal=goal, collision="depth:0.35", arrival_radius_m=1.0, gap_s=2.0, lag_s=0.5)
+    )
+    eps = [ep for _ns, ep in reader.episodes()]
+    assert [(ep.outcome, ep.length, ep.complete) for ep in eps] == [("arrived", 10, True)]
+    assert float(eps[0].transitions[0].obs["depth"].max()) == pytest.approx(5.0)  # the flight's first frame
+    assert reader.stats.per_ns["d"]["uncommanded_start"] == 3

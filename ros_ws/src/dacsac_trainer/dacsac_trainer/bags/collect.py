@@ -13,6 +13,10 @@ with the observation it answers, as the policy does) for every step:
 - ``--policy random``, and a ``--random-share`` of the episodes with a checkpoint: uniform random actions.
 
 The bag then holds exactly what a trainer would see (the recorded ``cmd_vel`` is the applied command).
+Nothing is driven before the recorder has matched the publishers of every simulator topic a rebuild needs
+and this process's ``cmd_vel`` (its ``matched`` events), and only the episodes the resets started are
+answered: a simulator's own episode 0, which it republishes while it waits for its first reset, never
+gets a command (a reading without ``step_info`` then cannot take it for the start of the first episode).
 Logs go to ``BAG.logs/``; ``BAG.logs/collect.json`` lists every episode (namespace, id, mode, steps,
 outcome, reward).
 """
@@ -53,8 +57,9 @@ class SimDriver:
     reset_pending: bool = False
     answered: dict[int, tuple[float, float]] = field(default_factory=dict)  # stamp -> command sent
     seen: set[int] = field(default_factory=set)  # stamps of step_info already counted
-    early: dict[int, tuple[float, float]] = field(default_factory=dict)  # commands before the reset answer
-    early_stamps: dict[int, tuple[Any]] = field(default_factory=dict)
+    # policy answers to observations whose step_info has not shown them to be of the driven episode yet
+    early: dict[int, tuple[Any, float, float]] = field(default_factory=dict)  # stamp -> (stamp msg, v, w)
+    held: list[Any] = field(default_factory=list)  # step_info that came while a reset was unanswered
     finished: bool = False
 
 
@@ -79,6 +84,10 @@ def recorder_spec(
         },
         stop_grace_s=20.0,
     )
+
+
+# Topics (per namespace) whose publishers the recorder must have matched before anything is driven.
+RECORDED_BEFORE_START = ("depth/image", "odom", "step_info", "goal", "cmd_vel")
 
 
 class Collector:
@@ -116,20 +125,35 @@ class Collector:
         self.sims: dict[str, SimDriver] = {}
         self.pubs: dict[str, Any] = {}
         self.clients: dict[str, Any] = {}
+        self.subs: list[Any] = []  # step_info (and policy/cmd_vel) subscriptions
         for k, ns in enumerate(namespaces):
             d = self.sims[ns] = SimDriver(ns)
             self.pubs[ns] = node.create_publisher(TwistStamped, f"/{ns}/cmd_vel", 10)
             self.clients[ns] = node.create_client(Reset, f"/{ns}/reset")
-            node.create_subscription(StepInfo, f"/{ns}/step_info", lambda m, d=d: self._on_step(d, m), qos)
-            if relay:
+            self.subs.append(
                 node.create_subscription(
-                    TwistStamped, f"/{ns}/policy/cmd_vel", lambda m, d=d: self._on_policy(d, m), qos
+                    StepInfo, f"/{ns}/step_info", lambda m, d=d: self._on_step(d, m), qos
+                )
+            )
+            if relay:
+                self.subs.append(
+                    node.create_subscription(
+                        TwistStamped, f"/{ns}/policy/cmd_vel", lambda m, d=d: self._on_policy(d, m), qos
+                    )
                 )
             d.seed = seed + 1000 * k  # type: ignore[attr-defined]
 
     # ---------------------------------------------------------------------------------- resets
     def ready(self) -> bool:
-        return all(c.service_is_ready() for c in self.clients.values())
+        """Every reset service is up and every step_info / policy command publisher is matched."""
+        return all(c.service_is_ready() for c in self.clients.values()) and all(
+            s.get_publisher_count() > 0 for s in self.subs
+        )
+
+    def unrecorded(self, matched: dict[str, int]) -> list[str]:
+        """Topics the recorder has not matched a publisher on yet (``matched``: its last event)."""
+        need = [f"/{ns}/{t}" for ns in self.sims for t in RECORDED_BEFORE_START]
+        return [t for t in need if matched.get(t, 0) < 1]
 
     def start_next(self, d: SimDriver) -> None:
         if self.started >= self.episodes:
@@ -146,21 +170,18 @@ class Collector:
 
     def _reset_done(self, d: SimDriver, fut: Any) -> None:
         d.reset_pending = False
+        held, d.held = d.held, []
         res = fut.result()
         if res is None or not res.accepted:
             self.node.get_logger().error(f"[{d.ns}] reset refused: {getattr(res, 'message', '')}")
             self.started -= 1
             self.start_next(d)
             return
-        if d.episode_id != int(res.episode_id):
-            self._begin(d, int(res.episode_id))
-
-    def _begin(self, d: SimDriver, episode_id: int) -> None:
-        d.episode_id, d.steps, d.reward, d.answered, d.seen = episode_id, 0, 0.0, {}, set()
-        for stamp, cmd in d.early.items():  # the policy answered step 0 before we knew the episode
-            d.answered[stamp] = cmd
-            self._send(d, *d.early_stamps[stamp], *cmd)
-        d.early, d.early_stamps = {}, {}
+        # Only the answer says which episode the reset started: a step 0 that came before it may be the
+        # simulator's own episode 0 republished while it waited, which must never be answered.
+        d.episode_id, d.steps, d.reward, d.answered, d.seen = int(res.episode_id), 0, 0.0, {}, set()
+        for msg in held:
+            self._on_step(d, msg)
 
     # -------------------------------------------------------------------------------- commands
     def _send(self, d: SimDriver, stamp: Any, v: float, w: float) -> None:
@@ -171,9 +192,11 @@ class Collector:
         self.pubs[d.ns].publish(msg)
 
     def _on_step(self, d: SimDriver, msg: Any) -> None:
-        if d.episode_id is None and d.reset_pending and int(msg.step) == 0:
-            self._begin(d, int(msg.episode_id))  # step 0 came before the reset's answer
-        if d.episode_id is None or int(msg.episode_id) != d.episode_id:
+        if d.episode_id is None:
+            if d.reset_pending:
+                d.held.append(msg)  # handled once the reset's answer names the new episode
+            return
+        if int(msg.episode_id) != d.episode_id:
             return
         key = int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
         new = key not in d.seen
@@ -181,6 +204,8 @@ class Collector:
             d.seen.add(key)
             d.reward += float(msg.reward)
             d.steps = int(msg.step)
+            for old in [s for s in d.early if s < key]:  # stamps only grow: never needed again
+                del d.early[old]
         if msg.terminated or msg.truncated:
             if new:
                 self.done.append(
@@ -200,6 +225,8 @@ class Collector:
             if key not in d.answered:
                 d.answered[key] = tuple(float(x) for x in self.rng.uniform(self.low, self.high))
             self._send(d, msg.header.stamp, *d.answered[key])
+        elif key in d.early:  # the policy answered before this step_info came
+            self._answer(d, *d.early.pop(key))
 
     def _on_policy(self, d: SimDriver, msg: Any) -> None:
         if d.mode != "policy" or (d.episode_id is None and not d.reset_pending):
@@ -208,10 +235,17 @@ class Collector:
         v, w = float(msg.twist.linear.x), float(msg.twist.angular.z)
         if v == 0.0 and w == 0.0:
             return  # the policy has no action (no weights yet, bad image): the simulator republishes
-        if d.episode_id is None:  # the answer to step 0 before the reset's answer: keep it for then
-            d.early[key] = (v, w)
-            d.early_stamps[key] = (msg.header.stamp,)
+        if d.episode_id is None or key not in d.seen:
+            # not known to be an observation of the driven episode (yet): its step_info answers it
+            d.early[key] = (msg.header.stamp, v, w)
+            while len(d.early) > 64:
+                del d.early[min(d.early)]
             return
+        self._answer(d, msg.header.stamp, v, w)
+
+    def _answer(self, d: SimDriver, stamp: Any, v: float, w: float) -> None:
+        """Send the policy's command (plus noise) for the observation ``stamp`` of the driven episode."""
+        key = int(stamp.sec) * NS + int(stamp.nanosec)
         prev = d.answered.get(key)
         if prev is not None:
             v, w = prev  # a republished observation gets the same command
@@ -221,7 +255,7 @@ class Collector:
             a = np.clip(a + self.rng.normal(0.0, self.noise, 2) * half, self.low, self.high)
             v, w = float(a[0]), float(a[1])
         d.answered[key] = (v, w)
-        self._send(d, msg.header.stamp, v, w)
+        self._send(d, stamp, v, w)
 
     @property
     def all_done(self) -> bool:
@@ -287,12 +321,15 @@ def main(args: argparse.Namespace) -> int:
     env = child_environment()
     ready = threading.Event()
     closed: dict[str, Any] = {}
+    matched: dict[str, dict[str, int]] = {"publishers": {}}  # the recorder's last matched event
 
     def on_line(child: Any, line: str) -> None:
         if child.spec.name == "recorder" and line.startswith(RECORDER_PREFIX):
             data = json.loads(line[len(RECORDER_PREFIX) :])
             if data.get("event") == "ready":
                 ready.set()
+            elif data.get("event") == "matched":
+                matched["publishers"] = dict(data.get("publishers", {}))
             elif data.get("event") == "closed":
                 closed.update(data)
 
@@ -362,9 +399,14 @@ def main(args: argparse.Namespace) -> int:
                 )
         while not col.ready():
             if time.monotonic() > deadline or stop["sig"]:
-                raise RuntimeError("the simulators' reset services did not come up")
+                raise RuntimeError("the simulators (reset, step_info) or policy nodes did not come up")
             executor.spin_once(timeout_sec=0.05)
-        time.sleep(1.0)  # let the recorder's subscriptions match the new publishers
+        # Nothing is driven until the recorder hears every simulator and our commands: what is
+        # published before its subscriptions match is not in the bag (discovery is slow on a busy host).
+        while missing := col.unrecorded(matched["publishers"]):
+            if time.monotonic() > deadline or stop["sig"] or recorder.poll() is not None:
+                raise RuntimeError("the recorder did not match the publishers of " + ", ".join(missing))
+            executor.spin_once(timeout_sec=0.05)
         for d in col.sims.values():
             col.start_next(d)
         last = time.monotonic()

@@ -23,7 +23,10 @@ simulator namespace, so the pairing is exactly the trainer's (by stamp and step 
   checks; ``depth:M``: nearest valid depth below M metres; ``topic:/name``: a ``std_msgs/Bool`` event);
   arrival from the safety zone (``--world``) or a radius around the goal; an episode ends at its first
   terminal step and the next one starts at a reset (odometry jumps more than ``jump_m``) or a pause
-  (stamps ``gap_s`` apart). Episodes are labelled success (arrived) or failure for the dual pools.
+  (stamps ``gap_s`` apart); an episode starts at a commanded frame: a first frame that no command
+  answers before the next image (a simulator's own episode 0 waiting for its first reset, a camera
+  streaming before the flight) is left out and the next frame is step 0. Episodes are labelled success
+  (arrived) or failure for the dual pools.
 """
 
 from __future__ import annotations
@@ -434,8 +437,16 @@ class _DroneStream:
         elif self.ended:
             return  # after a terminal step: wait for a reset or a pause
         else:
-            self._emit_prev()
-            self.step += 1
+            if not prev.get("cmd"):  # its command may have come after it was used
+                cmd = self._command(prev["stamp"], stamp)
+                if cmd is not None:
+                    prev["cmd"] = self.session.add_command(prev["stamp"], *cmd)
+            if prev["step"] == 0 and not prev.get("cmd"):
+                # nothing flew from the episode's first frame: the episode starts at this one instead
+                self.out.append(("uncommanded_start", self.ns))
+            else:
+                self._emit_prev()
+                self.step += 1
         depth = self._decode(stamp, image)
         if depth is None:
             return

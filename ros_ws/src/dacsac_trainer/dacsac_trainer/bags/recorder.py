@@ -12,8 +12,12 @@ with its payload left out and ``format`` prefixed with ``omitted:`` (header, ver
 format stay), about 100 bytes instead of the whole actor per push; ``weights="full"`` records the pushes
 as they are. QoS: reliable with a 1000-deep queue, transient local for the latched topics (goal,
 weights); a topic whose publishers are all best effort (a camera driver) gets a best-effort subscription,
-checked again every second. SIGINT / SIGTERM / ``--duration`` close the bag cleanly (metadata.yaml); a
-SIGKILL loses at most the last ``chunk_interval`` seconds (``dacsac bag reindex`` repairs the rest).
+checked again every second. Matched publishers: whenever the number of publishers a subscription has
+matched changes, a ``matched`` event (every topic's count) goes out, so a driver (``dacsac collect``)
+can wait until the recorder hears a simulator before making it step (discovery takes a while on a busy
+host, and what is published before that is not in the bag). SIGINT / SIGTERM / ``--duration`` close
+the bag cleanly (metadata.yaml); a SIGKILL loses at most the last ``chunk_interval`` seconds (``dacsac
+bag reindex`` repairs the rest).
 """
 
 from __future__ import annotations
@@ -81,13 +85,14 @@ def _rclpy_class(msgtype: str) -> Any:
 class Recorder:
     """Subscriptions (raw) of one rclpy node feeding one :class:`BagWriter`."""
 
-    def __init__(self, node: Any, opts: RecordOptions, log: Any = print) -> None:
+    def __init__(self, node: Any, opts: RecordOptions, log: Any = print, on_event: Any = None) -> None:
         from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 
         self._qos_types = (QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy)
         self.node = node
         self.opts = opts
         self.log = log
+        self.on_event = on_event  # called with each event dict (``matched``)
         if opts.compression not in COMPRESSIONS:
             raise ValueError(f"compression must be one of {COMPRESSIONS}")
         if opts.weights not in WEIGHTS_MODES:
@@ -110,11 +115,14 @@ class Recorder:
         self.connections: dict[str, Any] = {}
         self.counts: dict[str, int] = {}
         self.errors: dict[str, str] = {}
+        self.matched: dict[str, int] = {}  # topic -> publishers matched, as last reported
         self.closed = False
         for name, spec in self.specs.items():
             self._subscribe(name, spec)
         self.timer = node.create_timer(1.0, self._tick)
+        self.match_timer = node.create_timer(0.1, self._report_matched)
         self._tick()
+        self._report_matched()
 
     # ---------------------------------------------------------------------------- subscriptions
     def _qos(self, spec: TopicSpec, best_effort: bool) -> Any:
@@ -162,6 +170,14 @@ class Recorder:
             if not best_effort and self._all_best_effort(topic):
                 self.log(f"bag_recorder: {topic} has only best-effort publishers; subscribing best effort")
                 self._subscribe(topic, self.specs[topic], best_effort=True)
+
+    def _report_matched(self) -> None:
+        """A ``matched`` event when a subscription's matched publisher count changed."""
+        matched = {topic: int(sub.get_publisher_count()) for topic, (sub, _) in self.subs.items()}
+        if matched != self.matched:
+            self.matched = matched
+            if self.on_event is not None:
+                self.on_event({"event": "matched", "publishers": dict(matched)})
 
     def _all_best_effort(self, topic: str) -> bool:
         _, _, reliability_t = self._qos_types
@@ -237,7 +253,9 @@ def run(make_options: Any, ros_args: list[str] | None = None, log_to_ros: bool =
             if log_to_ros
             else (lambda text: print(text, file=sys.stderr, flush=True))
         )
-        recorder = Recorder(node, opts, log=log)
+        recorder = Recorder(
+            node, opts, log=log, on_event=lambda ev: print(RECORDER_PREFIX + json.dumps(ev), flush=True)
+        )
         print(RECORDER_PREFIX + json.dumps(recorder.ready()), flush=True)
         started = time.monotonic()
         while stop.signum is None and rclpy.ok():
