@@ -330,6 +330,32 @@ def test_plain_twist_limits_and_lockstep_answer_waits_for_the_goal(ros, tmp_path
     assert node.alive()
 
 
+def test_discrete_actor_publishes_the_twist_of_its_own_table(ros, tmp_path: Path) -> None:
+    """A categorical actor's index goes out as the (v, yaw rate) of the table in its payload (the one it
+    was trained with), not as any node parameter; a later payload with another table is refused."""
+    start, client = ros
+    table = ((1.5, 0.0), (1.0, 0.5), (1.0, -0.5))
+    cfg = ActorConfig(encoder=CONFIG.encoder, hidden_dim=16, kind="categorical", n_actions=3)
+    torch.manual_seed(3)
+    policy = Policy(cfg, version=1, discrete_actions=table)
+    ckpt = tmp_path / "discrete.safetensors"
+    ckpt.write_bytes(policy.to_weights())
+    image = np.linspace(1.0, 8.0, 64, dtype=np.float32)[None].repeat(48, axis=0)
+    index = Policy.from_weights(ckpt.read_bytes()).act(image, (1.0, 0.0))
+    node = start({"checkpoint": str(ckpt), "deterministic": True, "diagnostics_period": 0.2})
+    client.publish_goal(50.0, 0.0)
+    client.spin_until(lambda: diag_values(client), 40, "the node's diagnostics")
+    answer = client.ask()
+    assert (answer.twist.linear.x, answer.twist.angular.z) == table[index]
+    other = Policy(cfg, version=2, state_dict=policy.actor.state_dict(), discrete_actions=table[::-1])
+    client.publish_weights(other.to_weights(), version=2)
+    client.spin_until(lambda: diag_values(client).get("weights_rejected") == "1", 10, "the refusal")
+    assert "another discrete action table" in node.output()
+    again = client.ask()
+    assert (again.twist.linear.x, again.twist.angular.z) == table[index]
+    assert node.alive(), node.output()
+
+
 def test_closed_loop_with_sim_node(ros, tmp_path: Path) -> None:
     """sim_node and policy_node in lockstep: every step answers the previous observation's stamp."""
     start, client = ros

@@ -245,29 +245,42 @@ def _test_stack_yaml(repo_root: Path, out: Path, **overrides) -> Path:
     return path
 
 
+LEARNER_YAML = "ros_ws/src/dacsac_trainer/config/ros_test_learner.yaml"
+
+
+def _probed_run(repo_root: Path, tmp_path: Path, ros_env: dict[str, str], inject_s: float,
+                trainer_parameters: dict, stack_overrides: dict, **options):
+    """ros_test.yaml's stack in tmp_path/run (one simulator, Env1) while PROBE records /sim0 and injects
+    junk for inject_s seconds; returns (StackResult, the probe's record file, the probe's output)."""
+    from dacsac_trainer.launcher import config, supervise
+
+    out = tmp_path / "run"
+    out.mkdir()
+    cfg = _test_stack_yaml(repo_root, out, **stack_overrides)
+    probe_out = tmp_path / "probe.json"
+    probe = subprocess.Popen([sys.executable, "-c", PROBE, str(probe_out), str(inject_s)], env=ros_env,
+                             text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             start_new_session=True)
+    try:
+        opts = config.StackOptions(config_path=cfg, world="env1", num_sims=1, out_dir=out,
+                                   train_config=str(repo_root / LEARNER_YAML), report=False, progress=False,
+                                   domain_id=int(ros_env["ROS_DOMAIN_ID"]), discovery="LOCALHOST", **options)
+        opts.trainer_parameters = trainer_parameters
+        result = supervise.run_stack(opts)
+    finally:
+        os.killpg(probe.pid, signal.SIGINT)
+        probe_log = probe.communicate(timeout=30)[0]
+    return result, probe_out, probe_log
+
+
 @pytest.mark.ros
 def test_trainer_node_trains_over_three_processes_and_survives_bad_input(
     repo_root: Path, tmp_path: Path, ros_env: dict[str, str]
 ) -> None:
     """sim_node + policy_node + trainer_node as processes: 4 short episodes while a probe injects junk."""
-    from dacsac_trainer.launcher import config, supervise
-
     out = tmp_path / "run"
-    out.mkdir()
-    learner_yaml = repo_root / "ros_ws/src/dacsac_trainer/config/ros_test_learner.yaml"
-    cfg = _test_stack_yaml(repo_root, out, **{"/**/policy_node": {"deterministic": True}})
-    probe_out = tmp_path / "probe.json"
-    probe = subprocess.Popen([sys.executable, "-c", PROBE, str(probe_out), "1e9"], env=ros_env, text=True,
-                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
-    try:
-        opts = config.StackOptions(config_path=cfg, world="env1", episodes=4, num_sims=1, out_dir=out,
-                                   train_config=str(learner_yaml), report=False, progress=False,
-                                   domain_id=int(ros_env["ROS_DOMAIN_ID"]), discovery="LOCALHOST")
-        opts.trainer_parameters = {"wait_for_policy_s": 30.0}
-        result = supervise.run_stack(opts)
-    finally:
-        os.killpg(probe.pid, signal.SIGINT)
-        probe_log = probe.communicate(timeout=30)[0]
+    result, probe_out, probe_log = _probed_run(repo_root, tmp_path, ros_env, 1e9, {"wait_for_policy_s": 30.0},
+                                               {"/**/policy_node": {"deterministic": True}}, episodes=4)
     trainer_log = (out / "logs" / "trainer.log").read_text()
     sim_log = (out / "logs" / "sim0.log").read_text()
     policy_log = (out / "logs" / "policy0.log").read_text()
@@ -308,6 +321,54 @@ def test_trainer_node_trains_over_three_processes_and_survives_bad_input(
     # in the evaluation.
     assert (out / "best.pt").is_file() and "evaluation after episode 2" in trainer_log
     _check_checkpoint_evaluates(out / "checkpoint.pt", tmp_path)
+
+
+@pytest.mark.ros
+def test_discrete_actions_over_three_processes(repo_root: Path, tmp_path: Path,
+                                               ros_env: dict[str, str]) -> None:
+    """action_mode discrete (what ``dacsac ros-train --action-mode discrete`` sets): the policy node
+    publishes only the twists of the table the actor was trained with (uav_sim EnvConfig.discrete_table(),
+    carried in the payload), the trainer learns them back as indices, and the checkpoint is categorical."""
+    import base64
+
+    import numpy as np
+    from dacsac_policy.policy import Policy
+    from dacsac_trainer.checkpoint import load_learner
+    from dacsac_trainer.config import load_config
+    from uav_sim.env import EnvConfig
+
+    out = tmp_path / "run"
+    learner_yaml = repo_root / LEARNER_YAML
+    result, probe_out, probe_log = _probed_run(
+        repo_root, tmp_path, ros_env, 0.0, {"wait_for_policy_s": 30.0, "evaluate": False, "plot": False},
+        {}, episodes=3, action_mode="discrete")
+    trainer_log = (out / "logs" / "trainer.log").read_text()
+    sim_log = (out / "logs" / "sim0.log").read_text()
+    assert result.returncode == 0, f"{result.reason}\n{trainer_log[-3000:]}"
+    table = EnvConfig(**load_config(str(learner_yaml)).env).discrete_table()
+    assert table == EnvConfig().discrete_table()  # the test config keeps the default speeds and rates
+
+    # Every command the simulator got is one of the three table twists (or the zero "no action" of a
+    # policy without weights yet), and every step the trainer learned was answered with one of them.
+    rec = json.loads(probe_out.read_text())
+    cmds = [tuple(c) for c in rec["cmd"].values()]
+    off = [c for c in cmds if c != (0.0, 0.0) and not any(np.allclose(c, t, atol=1e-9) for t in table)]
+    assert not off, (off[:5], table, probe_log)
+    summary = json.loads((out / "trainer_summary.json").read_text())
+    assert summary["episodes"] == 3
+    assert sum(c != (0.0, 0.0) for c in cmds) >= summary["transitions"] > 0
+    assert "none of the discrete actions" not in trainer_log and "clipped" not in sim_log
+    for payload in rec["weights"].values():  # every pushed payload carries the table
+        assert Policy.from_weights(base64.b64decode(payload)).discrete_actions == table
+
+    # SAC-Discrete: a categorical actor with the table, integer actions in the pools.
+    policy = Policy.from_checkpoint(out / "checkpoint.pt")
+    assert policy.config.kind == "categorical" and policy.discrete_actions == table
+    learner, _ = load_learner(out / "checkpoint.pt")
+    assert learner.discrete and learner.config.action_mode == "discrete"
+    actions = np.concatenate([p.action[p.valid] for p in learner.pool.pools.values()])
+    assert actions.shape[1] == 1 and len(actions) > 0
+    assert set(np.unique(actions).tolist()) <= {0.0, 1.0, 2.0}
 
 
 def _check_actions_follow_pushes(rec: dict, learned: list[dict]) -> None:
@@ -364,7 +425,7 @@ def _check_checkpoint_evaluates(checkpoint: Path, tmp_path: Path) -> None:
 
 
 def _trainer_args(tmp_path: Path, **params) -> dict:
-    learner_yaml = REPO_ROOT / "ros_ws/src/dacsac_trainer/config/ros_test_learner.yaml"
+    learner_yaml = REPO_ROOT / LEARNER_YAML
     return {"config": str(learner_yaml), "checkpoint_dir": str(tmp_path / "out"), "evaluate": False,
             "plot": False, "tensorboard": False, **params}
 

@@ -20,8 +20,6 @@
     require_camera_info: false   # zero velocity until camera_info matching the image arrived
     fov_tolerance_deg: 2.0       # a camera may be this much narrower (deg per side) than training
     watchdog_period: 0.1         # realtime: stale-depth watchdog period, s
-    discrete_forward_speed: 1.0  # discrete actors: forward speed of each action, m/s
-    discrete_yaw_rate: 1.0471975511965976  # discrete actors: yaw rate of turn left / right, rad/s
     max_range_m: 0.0             # no-return value / clip used to decode images, m; 0 = the policy's own
     diagnostics_period: 1.0      # s between /diagnostics messages
     torch_threads: 1             # torch intra-op threads for inference (more costs latency on a busy CPU)

@@ -6,6 +6,7 @@ Used by policy_node, evaluation and export. No trainer or simulator imports.
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +25,9 @@ from dacsac_policy.weights import (
 
 DEFAULT_MAX_RANGE_M = 20.0  # uav_sim EnvConfig.max_range; used when a payload names none
 DEFAULT_FOV_DEG = (90.0, 90.0)  # uav_sim EnvConfig: hfov 90 deg, square image; payloads without "fov_deg"
+# uav_sim EnvConfig().discrete_table() (forward, turn left, turn right as (v m/s, yaw rate rad/s)), for
+# categorical payloads without "discrete_actions" (made before the table travelled in the payload)
+DEFAULT_DISCRETE_ACTIONS = ((2.0, 0.0), (1.25, 1.0471975511965976), (1.25, -1.0471975511965976))
 
 
 class Policy:
@@ -35,7 +39,9 @@ class Policy:
     ``version`` is the weight version loaded; ``load_weights`` swaps in a newer payload after
     validating it, leaving the old weights in place on any error. ``fov_deg`` is the (horizontal,
     vertical) field of view of the camera the actor was trained with; ``invalid_depth`` the rule for
-    REP 118 invalid pixels (dacsac_policy.preprocess: fill, near or far).
+    REP 118 invalid pixels (dacsac_policy.preprocess: fill, near or far). ``discrete_actions`` is the
+    (v, yaw rate) of each action index of a categorical actor, the table it was trained with (payload
+    meta "discrete_actions"; ``twist`` maps an action to it); None for continuous actors.
     """
 
     def __init__(
@@ -47,6 +53,7 @@ class Policy:
         seed: int | None = None,
         fov_deg: tuple[float, float] = DEFAULT_FOV_DEG,
         invalid_depth: str = "fill",
+        discrete_actions: Any = None,
     ) -> None:
         if invalid_depth not in INVALID_RULES:
             raise ValueError(f"invalid_depth must be one of {INVALID_RULES}, got {invalid_depth!r}")
@@ -55,6 +62,7 @@ class Policy:
         self.fov_deg = (float(fov_deg[0]), float(fov_deg[1]))
         self.invalid_depth = invalid_depth
         self.version = int(version)
+        self.discrete_actions = _table(config, discrete_actions)
         self.actor = Actor(config).eval()
         for p in self.actor.parameters():
             p.requires_grad_(False)
@@ -76,7 +84,7 @@ class Policy:
             raise WeightsError(f"weights payload has an invalid actor config: {exc}") from exc
         max_range = float(meta.get("max_range_m", DEFAULT_MAX_RANGE_M))
         return cls(cfg, state, version=meta["version"], max_range_m=max_range, seed=seed,
-                   fov_deg=_fov_of(meta))
+                   fov_deg=_fov_of(meta), discrete_actions=_discrete_of(meta))
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, seed: int | None = None) -> Policy:
@@ -100,6 +108,8 @@ class Policy:
         """This policy as a payload (config, version, max range)."""
         meta = {"version": self.version, "config": self.config.to_dict(), "max_range_m": self.max_range_m,
                 "fov_deg": list(self.fov_deg)}
+        if self.discrete_actions is not None:
+            meta["discrete_actions"] = [list(a) for a in self.discrete_actions]
         return encode_weights(self.actor.state_dict(), meta)
 
     def load_weights(self, payload: bytes, require_newer: bool = True) -> int:
@@ -113,6 +123,10 @@ class Policy:
         if not same:
             raise WeightsError("weights payload was made for a different actor config")
         check_version(meta["version"], self.version if require_newer else None)
+        table = _table(self.config, _discrete_of(meta))
+        if table != self.discrete_actions:
+            raise WeightsError(f"weights payload has another discrete action table {table} "
+                               f"(this policy: {self.discrete_actions})")
         validate_state_dict(state, self.actor)
         fresh = Actor(self.config).eval()
         fresh.load_state_dict(state)
@@ -123,6 +137,17 @@ class Policy:
         return self.version
 
     # acting -----------------------------------------------------------------------------------
+    def twist(self, action: Any) -> tuple[float, float]:
+        """An ``act`` result -> (forward speed m/s, yaw rate rad/s): a discrete index through the
+        table; raises ValueError for an index outside it."""
+        if self.discrete_actions is None:
+            a = np.asarray(action, dtype=np.float64).reshape(-1)
+            return float(a[0]), float(a[1]) if a.size > 1 else 0.0
+        index = int(action)
+        if not 0 <= index < len(self.discrete_actions):
+            raise ValueError(f"discrete action {index} is not in [0, {len(self.discrete_actions)})")
+        return self.discrete_actions[index]
+
     def prepare(self, depth_m: np.ndarray, state: Any = None) -> tuple[torch.Tensor, torch.Tensor | None]:
         """Depth metres + state -> batched network tensors (1, 1, S, S), (1, state_dim) or None."""
         x = depth_to_input(depth_m, self.config.encoder.input_size, self.max_range_m, self.invalid_depth)
@@ -167,3 +192,30 @@ def _fov_of(meta: dict[str, Any]) -> tuple[float, float]:
     if not (0.0 < h < 180.0 and 0.0 < v < 180.0):
         raise WeightsError(f"weights payload fov_deg {fov!r} is outside (0, 180) degrees")
     return h, v
+
+
+def _discrete_of(meta: dict[str, Any]) -> Any:
+    """The "discrete_actions" of a payload's meta (JSON text or a list); None when it has none."""
+    table = meta.get("discrete_actions")
+    if isinstance(table, str):
+        try:
+            table = json.loads(table)
+        except ValueError as exc:
+            raise WeightsError(f"weights payload has an invalid discrete_actions {table!r}") from exc
+    return table
+
+
+def _table(config: ActorConfig, table: Any) -> tuple[tuple[float, float], ...] | None:
+    """Validated (v, yaw rate) per action of a categorical actor (DEFAULT_DISCRETE_ACTIONS when None);
+    None for a continuous actor. Raises WeightsError for a table that does not fit the actor."""
+    if config.kind != "categorical":
+        return None
+    if table is None:
+        table = DEFAULT_DISCRETE_ACTIONS
+    try:
+        out = tuple((float(v), float(w)) for v, w in table)
+    except (TypeError, ValueError) as exc:
+        raise WeightsError(f"discrete_actions {table!r} is not a list of (v, yaw rate) pairs") from exc
+    if len(out) != config.n_actions or not all(math.isfinite(x) for a in out for x in a):
+        raise WeightsError(f"discrete_actions {table!r}: need {config.n_actions} finite (v, yaw rate) pairs")
+    return out

@@ -36,6 +36,10 @@ is blind, the camera is narrower than training (or camera_info is required and m
 stale (realtime), the heading state is unavailable, or the network output is not finite. Every such
 event is logged, throttled.
 
+Discrete (categorical) actors: the action index is published as the twist of that entry of the
+actor's own table (payload meta "discrete_actions", uav_sim EnvConfig.discrete_table() of the training
+env: forward, turn left, turn right), so simulator, trainer and drone see the trained commands.
+
 Weights come from `checkpoint` at start-up and/or `policy/weights`; a payload is decoded and validated
 (format, config, shapes, dtypes, finite values, newer version) by dacsac_policy.policy / weights before
 it replaces the current actor. Callbacks run in one single-threaded executor, so a swap happens between
@@ -123,10 +127,6 @@ PARAMETERS: dict[str, tuple[Any, str, dict[str, Any], bool]] = {
                           {"floating_point_range": _float_range(0.0, 45.0)}, False),
     "watchdog_period": (0.1, "realtime: how often the stale-depth watchdog runs (s)",
                         {"floating_point_range": _float_range(0.01, 10.0)}, True),
-    "discrete_forward_speed": (1.0, "discrete policies: forward speed of every action (m/s)",
-                               {"floating_point_range": _float_range(0.0, 20.0)}, False),
-    "discrete_yaw_rate": (1.0471975511965976, "discrete policies: yaw rate of turn left / right (rad/s)",
-                          {"floating_point_range": _float_range(0.0, 10.0)}, False),
     "max_range_m": (0.0, "depth no-return value and clip (m) used to decode images; 0 = the policy's own",
                     {"floating_point_range": _float_range(0.0, 1000.0)}, False),
     "diagnostics_period": (1.0, "seconds between /diagnostics messages",
@@ -480,10 +480,12 @@ class PolicyNode(Node):
             self._publish_zero(stamp)
             return
         self._latencies.append(time.perf_counter() - t0)
-        if isinstance(action, int | np.integer):
-            v, w = self._discrete_twist(int(action))
-        else:
-            v, w = float(action[0]), float(action[1]) if len(action) > 1 else 0.0
+        try:
+            v, w = policy.twist(action)  # a discrete index: the payload's table (what it was trained with)
+        except ValueError as exc:
+            self._warn("discrete", f"{exc}; zero velocity", error=True)
+            self._publish_zero(stamp)
+            return
         if not (math.isfinite(v) and math.isfinite(w)):
             self._warn("nan", f"network output is not finite ({v}, {w}); zero velocity", error=True)
             self._publish_zero(stamp)
@@ -495,11 +497,6 @@ class PolicyNode(Node):
             self._answers.popitem(last=False)
         self.stats["answered"] += 1
         self._publish(stamp, v, w)
-
-    def _discrete_twist(self, index: int) -> tuple[float, float]:
-        """Discrete action index (0 forward, 1 turn left, 2 turn right) -> (v, yaw rate)."""
-        v, w = float(self.p["discrete_forward_speed"]), float(self.p["discrete_yaw_rate"])
-        return {0: (v, 0.0), 1: (v, w), 2: (v, -w)}.get(index, (0.0, 0.0))
 
     # diagnostics ------------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:

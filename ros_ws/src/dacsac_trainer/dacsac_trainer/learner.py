@@ -64,6 +64,7 @@ class Learner:
         max_range_m: float = 20.0,
         seed: int | None = None,
         fov_deg: tuple[float, float] = DEFAULT_FOV_DEG,
+        discrete_actions: Sequence[Sequence[float]] | None = None,
     ) -> None:
         self.config = config
         self.max_range_m = float(max_range_m)
@@ -75,6 +76,15 @@ class Learner:
         self.discrete = config.action_mode == "discrete"
         kind = "categorical" if self.discrete else ("deterministic" if config.algo == "td3" else "gaussian")
         self.actor_config = actor_config_for(config, action_low, action_high, n_actions, kind)
+        # (v, yaw rate) of each discrete action: the env's table (uav_sim EnvConfig.discrete_table() of the
+        # config's env section unless given); it travels in the weights payload to policy_node
+        self.discrete_actions: tuple[tuple[float, float], ...] | None = None
+        if self.discrete:
+            if discrete_actions is None:
+                discrete_actions = discrete_table(config)
+            self.discrete_actions = tuple((float(v), float(w)) for v, w in discrete_actions)
+            if len(self.discrete_actions) != n_actions:
+                raise ValueError(f"discrete_actions: {len(self.discrete_actions)} entries, not {n_actions}")
         agent_cls = TD3 if config.algo == "td3" else SAC
         self.agent: SAC | TD3 = agent_cls(config, self.actor_config, self.gen)
         enc = self.actor_config.encoder
@@ -111,7 +121,9 @@ class Learner:
                                              * env_cfg.image_height / env_cfg.image_width))
             fov = (h, v)
         if hasattr(space, "n"):
-            return cls(config, n_actions=int(space.n), max_range_m=max_range, seed=seed, fov_deg=fov)
+            table = env_cfg.discrete_table() if hasattr(env_cfg, "discrete_table") else None
+            return cls(config, n_actions=int(space.n), max_range_m=max_range, seed=seed, fov_deg=fov,
+                       discrete_actions=table)
         return cls(config, space.low, space.high, max_range_m=max_range, seed=seed, fov_deg=fov)
 
     # observations ------------------------------------------------------------------------------
@@ -276,6 +288,8 @@ class Learner:
             "max_range_m": self.max_range_m,
             "fov_deg": list(self.fov_deg),
         }
+        if self.discrete_actions is not None:
+            meta["discrete_actions"] = [list(a) for a in self.discrete_actions]
         return self.version, encode_weights(self.agent.actor.state_dict(), meta)
 
     def state_dict(self, include_buffers: bool = True) -> dict[str, Any]:
@@ -309,6 +323,14 @@ class Learner:
         if d.get("buffers") is not None:
             self.pool.load_state_dict(d["buffers"])
         self._current = []
+
+
+def discrete_table(config: TrainConfig) -> tuple[tuple[float, float], ...]:
+    """The (v, yaw rate) table of the discrete actions for a learner config: uav_sim's
+    EnvConfig.discrete_table() of its env section (the one source of truth of the action presets)."""
+    from uav_sim.config import EnvConfig  # deferred: the learner is importable without the simulator
+
+    return EnvConfig.from_dict({**(config.env or {}), "action_mode": "discrete"}).discrete_table()
 
 
 def _same_obs(a: Any, b: Any) -> bool:

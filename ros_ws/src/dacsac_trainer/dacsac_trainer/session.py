@@ -9,7 +9,8 @@ exchange as plain values, keyed by stamp (integer nanoseconds):
 ``add_depth``          an already decoded depth array (H, W), metres
 ``add_odom``           x, y (m), yaw (rad) of the drone at that stamp
 ``set_goal``           x, y (m) of the goal; the heading state of every observation is taken from it
-``add_command``        forward speed and yaw rate that answer the observation of that stamp
+``add_command``        forward speed and yaw rate that answer the observation of that stamp (with
+                       ``discrete_actions``: mapped to the index of the table entry it is)
 ``add_step_info``      an :class:`~dacsac_trainer.assembler.StepRecord` (reward and done of the step)
 =====================  ===========================================================================
 
@@ -80,6 +81,20 @@ class ResetRequest:
     attempt: int  # 1 for the first try of this reset
 
 
+DISCRETE_TOLERANCE = 1e-3  # m/s and rad/s: a command further from every table entry is no discrete action
+
+
+def discrete_index(v: float, w: float, table: Any, tolerance: float = DISCRETE_TOLERANCE) -> int | None:
+    """Index of the (v, yaw rate) entry of ``table`` nearest to the command, or None when no entry is
+    within ``tolerance`` in both fields."""
+    best, best_d = None, math.inf
+    for k, (tv, tw) in enumerate(table):
+        dv, dw = abs(v - tv), abs(w - tw)
+        if dv <= tolerance and dw <= tolerance and dv + dw < best_d:
+            best, best_d = k, dv + dw
+    return best
+
+
 def _ignore(*_args: Any) -> None:
     return None
 
@@ -96,6 +111,10 @@ class SimSession:
     warn: Callable[[str, str], None] = _ignore  # (throttle key, text): rejected pieces, odd input
     note: Callable[[str], None] = _ignore  # plain information (dropped foreign episodes)
     max_pending: int = 4096
+    # discrete learners: (v, yaw rate) of each action index; a command is learned as the index of the
+    # entry it matches within discrete_tolerance (both fields), any other command is rejected
+    discrete_actions: tuple[tuple[float, float], ...] | None = None
+    discrete_tolerance: float = DISCRETE_TOLERANCE
 
     def __post_init__(self) -> None:
         self.action_low = np.asarray(self.action_low, dtype=np.float32)
@@ -185,6 +204,14 @@ class SimSession:
         if v == 0.0 and w == 0.0:
             return self._reject("bad_commands", "zero",
                                 "zero cmd_vel (policy had no action); transition left out")
+        if self.discrete_actions is not None:
+            index = discrete_index(v, w, self.discrete_actions, self.discrete_tolerance)
+            if index is None:
+                return self._reject("bad_commands", "off_table",
+                                    f"cmd_vel ({v:.4f} m/s, {w:.4f} rad/s) is none of the discrete actions "
+                                    f"{self.discrete_actions}; transition left out")
+            self.assembler.add_action(stamp, index)
+            return True
         action = np.clip(np.array([v, w], dtype=np.float32), self.action_low, self.action_high)
         self.assembler.add_action(stamp, action)
         return True

@@ -24,6 +24,11 @@ episodes.csv and trainer_summary.json. After an episode this namespace's policy 
 (its version rises) and the trainer calls ``reset``; each simulator has its own policy node, so a
 policy's weights change only between its own episodes.
 
+Discrete actions (``action_mode`` discrete, or the learner config's): SAC-Discrete; every cmd_vel is
+mapped back to the index of the entry of the discrete action table (uav_sim EnvConfig.discrete_table() of
+the config's env section, also sent in the weights payload, so the policy node publishes exactly those
+twists) it matches; a command that matches none is counted in bad_commands and left out.
+
 A reset without an answer within ``reset_timeout`` s, or a refused one, is retried up to
 ``reset_retries`` times; then that simulator's session stops (an error is logged), and when no simulator
 is left the node saves its checkpoint and exits with code 1. Checkpoints: every ``checkpoint_every``
@@ -83,6 +88,7 @@ CHECKPOINT_NAME = "checkpoint.pt"
 EPISODES_CSV = "episodes.csv"
 EPISODE_FIELDS = ["episode", "ns", "episode_id", "steps", "outcome", "success", "reward", "distance_to_goal",
                   "complete", "updates", "update_s", "version", "transitions", "wall_s", "episode_s"]
+ACTION_MODES = ("", "continuous", "discrete")
 NAMESPACE_RE = re.compile(r"^([A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*)?$")
 
 
@@ -99,6 +105,8 @@ PARAMETERS: ParameterTable = {
     "save_buffers": (True, "include the replay pools in checkpoints (needed for an exact resume)", {}, False),
     "namespaces": ([""], "simulator namespaces, e.g. [sim0, sim1]; \"\" = this node's namespace", {}, True),
     "seed": (0, "learner seed (network init, sampling)", int_range(0, 2**62), True),
+    "action_mode": ("", "continuous or discrete (SAC-Discrete: each cmd_vel is learned as the index of the "
+                    "discrete action table entry it is); empty = the learner config's action_mode", {}, True),
     "world": ("", "world requested in every reset and evaluated (empty = the simulator's own; env1 for "
               "the evaluation)", {}, True),
     "obstacle_order": ("", "obstacle order requested in every reset (empty = the simulator's own)", {}, True),
@@ -137,6 +145,8 @@ def validate_parameters(values: dict[str, Any]) -> str | None:
     bad = [n for n in namespaces if not NAMESPACE_RE.match(n)]
     if bad:
         return f"parameter namespaces: {bad} are not valid ROS namespaces"
+    if values["action_mode"] not in ACTION_MODES:
+        return f"parameter action_mode must be one of {ACTION_MODES}, got {values['action_mode']!r}"
     config = str(values["config"])
     if config and not Path(config).expanduser().is_file():
         return f"parameter config: {config} is not a file"
@@ -205,8 +215,6 @@ class TrainerNode(Node):
         self.learner: Any = None
         self.version, self._payload, self.episodes_done, self.transitions, extra = \
             self._worker.submit(self._init_learner).result()
-        if self.learner.discrete:
-            raise ValueError("trainer_node learns continuous actions only (config action_mode: continuous)")
         self._eval_env: Any = None
         self.best_success = float(extra.get("best_success", -1.0))
         self.evaluations: list[dict[str, Any]] = list(extra.get("evaluations", []))
@@ -228,7 +236,7 @@ class TrainerNode(Node):
         self.links: list[SimLink] = []
         for ns in [str(n).strip("/") for n in self.p["namespaces"]] or [""]:
             session = SimSession(ns, low, high, self.settings, expected_size=expected, warn=self._warn,
-                                 note=self.get_logger().info)
+                                 note=self.get_logger().info, discrete_actions=self.learner.discrete_actions)
             self.links.append(self._make_link(session))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
@@ -254,10 +262,16 @@ class TrainerNode(Node):
         if int(self.p["torch_threads"]) > 0:
             torch.set_num_threads(int(self.p["torch_threads"]))
         cfg = load_config(str(self.p["config"]) or None)
+        mode = str(self.p["action_mode"])
+        if mode and mode != cfg.action_mode:
+            cfg = cfg.with_overrides({"action_mode": mode})
         max_range = float(self.p["max_range_m"]) or float(cfg.env.get("max_range", 20.0))
         extra: dict[str, Any] = {}
         if self.p["resume"] and self.checkpoint_path.is_file():
             self.learner, extra = load_learner(self.checkpoint_path)
+            if mode and self.learner.config.action_mode != mode:
+                raise ValueError(f"parameter action_mode {mode}: the checkpoint in {self.out_dir} learns "
+                                 f"{self.learner.config.action_mode} actions")
             self.get_logger().info(f"resumed from {self.checkpoint_path}: {self.learner.episodes} episodes, "
                                    f"version {self.learner.version}")
         else:

@@ -136,3 +136,27 @@ def test_random_shift_moves_images_by_at_most_pad():
     rows, cols = pos // 8, pos % 8
     assert (rows - 4).abs().max() <= 2 and (cols - 4).abs().max() <= 2
     assert len(set(pos.tolist())) > 5
+
+
+def test_discrete_table_is_the_envs_in_the_learner_the_payload_and_the_policy(small_config):
+    """One source of truth: uav_sim EnvConfig.discrete_table() of the config's env section is what the
+    learner trains, what its weights payload carries and what a Policy (policy_node) maps indices to."""
+    from dacsac_policy.policy import DEFAULT_DISCRETE_ACTIONS
+    from dacsac_trainer.learner import discrete_table
+    from uav_sim.env import CorridorEnv, EnvConfig
+
+    assert EnvConfig().discrete_table() == DEFAULT_DISCRETE_ACTIONS  # for payloads without a table
+    for env in ({}, {"v_max": 3.0, "v_min": 1.0, "yaw_rate_max": 0.5}):
+        cfg = small_config.with_overrides({"action_mode": "discrete", "env": {**small_config.env, **env}})
+        table = EnvConfig(**{**cfg.env, "action_mode": "discrete"}).discrete_table()
+        assert discrete_table(cfg) == table
+        learner = Learner(cfg, n_actions=3, seed=0)
+        assert learner.discrete_actions == table
+        policy = Policy.from_weights(learner.actor_weights()[1])
+        assert policy.config.kind == "categorical" and policy.discrete_actions == table
+        assert [policy.twist(i) for i in range(3)] == list(table)
+        with pytest.raises(ValueError):
+            policy.twist(3)
+        env_obj = CorridorEnv(config=EnvConfig(**{**cfg.env, "action_mode": "discrete"}))
+        assert Learner.from_env(env_obj, cfg, seed=0).discrete_actions == table
+    assert Learner(small_config, seed=0).discrete_actions is None  # continuous

@@ -122,6 +122,7 @@ def test_an_episode_that_ends_before_the_reset_answer_is_held_then_learned() -> 
 def test_missing_pieces_are_flushed_after_flush_s() -> None:
     s, warnings, _ = _session(flush_s=2.0)
     s.set_goal(10.0, 0.0)
+    s.set_goal(5.0, 0.0)
     s.begin_reset(now=0.0)
     s.reset_accepted(0, now=0.0)
     _fly(s, 0, 4, now=5.0, skip_depth=2)
@@ -167,3 +168,34 @@ def test_a_reader_without_resets_announces_recorded_episodes() -> None:
         ep = s.poll(now=0.0)
         assert ep is not None and ep.episode_id == episode_id and ep.complete
         s.episode_learned()
+
+
+def test_discrete_commands_are_learned_as_table_indices() -> None:
+    """With a discrete table every command becomes the index of the entry it is; others are rejected."""
+    from dacsac_trainer.session import discrete_index
+
+    table = ((2.0, 0.0), (1.25, math.pi / 3), (1.25, -math.pi / 3))
+    assert [discrete_index(v, w, table) for v, w in table] == [0, 1, 2]
+    assert discrete_index(1.2504, -math.pi / 3 + 1e-4, table) == 2  # float noise of a message
+    assert discrete_index(1.25, 0.0, table) is None and discrete_index(2.0, 0.01, table) is None
+    warnings: list[tuple[str, str]] = []
+    s = SimSession("sim0", LOW, HIGH, SessionSettings(), expected_size=(4, 6), discrete_actions=table,
+                   warn=lambda k, t: warnings.append((k, t)))
+    s.set_goal(5.0, 0.0)
+    s.begin_reset(now=0.0)
+    s.reset_accepted(0, now=0.0)
+    for k in range(4):
+        stamp = T0 + k * DT
+        last = k == 3
+        outcome = "arrived" if last else "running"
+        s.add_step_info(stamp, StepRecord(0, k, reward=1.0, terminated=last, outcome=outcome,
+                                          distance_to_goal=1.0), 0.0)
+        assert s.add_image(stamp, *_image(1.0 + k))
+        assert s.add_odom(stamp, 0.0, 0.0, 0.0)
+        if not last:
+            assert s.add_command(stamp, *table[k])
+    assert not s.add_command(T0 + 9 * DT, 0.7, 0.3)  # no table entry: rejected, counted, warned
+    assert s.counters["bad_commands"] == 1 and "none of the discrete actions" in warnings[-1][1]
+    ep = s.poll(1.0)
+    assert ep is not None and [t.action for t in ep.transitions] == [0, 1, 2]
+    assert all(isinstance(t.action, int) for t in ep.transitions)

@@ -29,7 +29,9 @@ Modes:
 Commands: linear.x (m/s) and angular.z (rad/s), body frame. Out-of-range values are clipped into the
 env's action space (by the env); a command of exactly zero (both fields) is applied as hover when
 `zero_command_hovers` (the env's forward-speed range starts at v_min > 0, so clipping would keep the
-drone flying); NaN/inf commands are dropped with a throttled warning.
+drone flying); NaN/inf commands are dropped with a throttled warning. Discrete policies need nothing
+here: policy_node publishes the twist of the chosen EnvConfig.discrete_table() entry, which lies inside
+these bounds, so the step is the in-process discrete env's.
 """
 
 from __future__ import annotations

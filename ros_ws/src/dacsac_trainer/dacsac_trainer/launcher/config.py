@@ -93,6 +93,7 @@ class StackOptions:
     out_dir: Path = Path("runs/ros-train")
     seed: int = 0
     train_config: str = ""  # learner config YAML (dacsac_trainer config format); "" = built-in defaults
+    action_mode: str = ""  # continuous | discrete (SAC-Discrete over ROS); "" = the learner config's
     eval_rounds: int = 50
     eval_world: str = "env1"
     resume: bool = False
@@ -150,7 +151,7 @@ def options_from_args(args: argparse.Namespace) -> StackOptions:
                 raise ValueError(f"{config_path}: unknown {STACK_KEY} parameter {key!r}")
         opts.train_config = resolve_config_path(opts.train_config, config_path)
     for key in ("world", "episodes", "num_sims", "seed", "eval_rounds", "discovery", "domain_id",
-                "max_wall_s"):
+                "max_wall_s", "action_mode"):
         value = getattr(args, key, None)
         if value is not None:
             setattr(opts, key, value)
@@ -164,6 +165,8 @@ def options_from_args(args: argparse.Namespace) -> StackOptions:
         opts.report = False
     if getattr(args, "no_progress", False):
         opts.progress = False
+    if opts.action_mode not in ("", "continuous", "discrete"):
+        raise ValueError(f"action_mode must be continuous or discrete, got {opts.action_mode!r}")
     if opts.num_sims < 1:
         raise ValueError("--num-sims must be at least 1")
     if opts.episodes < 1:
@@ -212,6 +215,8 @@ def build_specs(opts: StackOptions) -> list[ProcessSpec]:
     }
     if opts.train_config:
         trainer_params["config"] = str(opts.train_config)
+    if opts.action_mode:
+        trainer_params["action_mode"] = opts.action_mode
     specs.append(ProcessSpec("trainer", "dacsac_trainer", "trainer_node", params_files=params_files,
                              parameters=trainer_params, role="trainer",
                              stop_grace_s=opts.trainer_stop_grace_s))
