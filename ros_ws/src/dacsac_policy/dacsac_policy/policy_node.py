@@ -57,19 +57,14 @@ from typing import Any
 import numpy as np
 import torch
 from dacsac_interfaces.msg import PolicyWeights
+from dacsac_ros.params import ParameterTable, declare_parameters, float_range, int_range, set_parameters
 from dacsac_ros.qos import latched_qos, reliable_qos, sensor_qos
 from dacsac_ros.spin import run_node
 from dacsac_ros.stamps import stamp_to_ns, yaw_from_quaternion
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    ParameterType,
-    SetParametersResult,
-)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Bool
@@ -93,49 +88,43 @@ PENDING_LIMIT = 32  # unpaired depth images / odometry messages kept in lockstep
 NS = 1_000_000_000
 
 
-def _float_range(lo: float, hi: float) -> list[FloatingPointRange]:
-    return [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
-
-
 # name: (default, description, extra descriptor fields, read_only)
-PARAMETERS: dict[str, tuple[Any, str, dict[str, Any], bool]] = {
+PARAMETERS: ParameterTable = {
     "checkpoint": ("", "trainer checkpoint (.pt) or actor payload (.safetensors) loaded at start-up; "
                    "empty = wait for policy/weights", {}, True),
     "deterministic": (True, "true: mean action (flight, evaluation); false: sample (training)", {}, False),
-    "seed": (-1, "seed of the action sampler; < 0 = 0", {"integer_range": [IntegerRange(
-        from_value=-1, to_value=2**31 - 1, step=1)]}, True),
+    "seed": (-1, "seed of the action sampler; < 0 = 0", int_range(-1, 2**31 - 1), True),
     "mode": ("lockstep", "lockstep (pair depth and odom by stamp) or realtime (newest odom, staleness "
              "checks)", {}, True),
     "cmd_vel_stamped": (True, "publish TwistStamped (true) or plain Twist (false) on cmd_vel", {}, True),
-    "max_speed": (2.0, "limit on |linear.x| (m/s)", {"floating_point_range": _float_range(0.0, 20.0)}, False),
+    "max_speed": (2.0, "limit on |linear.x| (m/s)", float_range(0.0, 20.0), False),
     "max_yaw_rate": (1.0471975511965976, "limit on |angular.z| (rad/s)",
-                     {"floating_point_range": _float_range(0.0, 10.0)}, False),
+                     float_range(0.0, 10.0), False),
     "depth_timeout": (0.5, "realtime: zero velocity when the newest depth is older than this (s)",
-                      {"floating_point_range": _float_range(0.01, 60.0)}, False),
+                      float_range(0.01, 60.0), False),
     "odom_timeout": (0.5, "realtime: zero velocity when no odometry arrived for this long (s, steady clock)",
-                     {"floating_point_range": _float_range(0.01, 60.0)}, False),
+                     float_range(0.01, 60.0), False),
     "sensor_qos": ("best_effort", "reliability of the depth, camera_info and odom subscriptions: "
                    "best_effort (matches every publisher) or reliable (only reliable publishers)", {}, True),
     "invalid_depth": ("fill", "REP 118 invalid pixels (NaN, 0, -Inf): fill (from valid neighbours), "
                       "near (obstacle at the lens) or far (free space: unsafe)", {}, False),
     "max_invalid_fraction": (0.4, "a frame with a larger share of invalid pixels is blind: zero velocity",
-                             {"floating_point_range": _float_range(0.0, 1.0)}, False),
+                             float_range(0.0, 1.0), False),
     "use_camera_info": (True, "crop images to the trained field of view using depth/camera_info", {}, True),
     "require_camera_info": (False, "zero velocity until a depth/camera_info matching the image arrived",
                             {}, False),
     "fov_tolerance_deg": (2.0, "how much narrower (deg, per side) than training a camera may be",
-                          {"floating_point_range": _float_range(0.0, 45.0)}, False),
+                          float_range(0.0, 45.0), False),
     "watchdog_period": (0.1, "realtime: how often the stale-depth watchdog runs (s)",
-                        {"floating_point_range": _float_range(0.01, 10.0)}, True),
+                        float_range(0.01, 10.0), True),
     "max_range_m": (0.0, "depth no-return value and clip (m) used to decode images; 0 = the policy's own",
-                    {"floating_point_range": _float_range(0.0, 1000.0)}, False),
+                    float_range(0.0, 1000.0), False),
     "diagnostics_period": (1.0, "seconds between /diagnostics messages",
-                           {"floating_point_range": _float_range(0.05, 60.0)}, True),
+                           float_range(0.05, 60.0), True),
     "torch_threads": (1, "torch intra-op threads for inference (one small image gains nothing from more; "
-                      "more threads on a busy CPU cost 10x latency)", {"integer_range": [IntegerRange(
-                          from_value=1, to_value=256, step=1)]}, True),
+                      "more threads on a busy CPU cost 10x latency)", int_range(1, 256), True),
     "warn_period": (5.0, "seconds between repeats of one warning",
-                    {"floating_point_range": _float_range(0.0, 3600.0)}, False),
+                    float_range(0.0, 3600.0), False),
 }
 
 
@@ -155,10 +144,7 @@ class PolicyNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("policy_node", **kwargs)
-        for name, (default, text, extra, read_only) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=read_only,
-                                                                      **extra))
-        self.p: dict[str, Any] = {name: self.get_parameter(name).value for name in PARAMETERS}
+        self.p: dict[str, Any] = declare_parameters(self, PARAMETERS)
         error = validate_parameters(self.p)
         if error:
             raise ValueError(error)
@@ -217,22 +203,12 @@ class PolicyNode(Node):
 
     # parameters -------------------------------------------------------------------------------
     def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
-        values = dict(self.p)
-        for param in params:
-            if param.name in PARAMETERS:
-                default = PARAMETERS[param.name][0]
-                if isinstance(default, float) and param.type_ == ParameterType.PARAMETER_INTEGER:
-                    values[param.name] = float(param.value)
-                else:
-                    values[param.name] = param.value
-        error = validate_parameters(values)
-        if error:
-            return SetParametersResult(successful=False, reason=error)
-        self.p = values
-        if self.policy is not None:
-            self.policy.invalid_depth = str(values["invalid_depth"])
-        self._refresh_crop()
-        return SetParametersResult(successful=True)
+        result, self.p = set_parameters(PARAMETERS, self.p, params, validate_parameters)
+        if result.successful:
+            if self.policy is not None:
+                self.policy.invalid_depth = str(self.p["invalid_depth"])
+            self._refresh_crop()
+        return result
 
     # helpers ----------------------------------------------------------------------------------
     def _warn(self, key: str, text: str, error: bool = False) -> None:

@@ -9,7 +9,6 @@ in physical units (m/s, rad/s) or a discrete index.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -115,11 +114,9 @@ class Learner:
         env_cfg = getattr(env, "config", None)
         max_range = float(getattr(env_cfg, "max_range", 20.0))
         fov = DEFAULT_FOV_DEG
-        if env_cfg is not None and hasattr(env_cfg, "hfov_deg"):
-            h = float(env_cfg.hfov_deg)  # square pixels: tan(vfov / 2) = tan(hfov / 2) * H / W
-            v = 2.0 * math.degrees(math.atan(math.tan(math.radians(h) / 2.0)
-                                             * env_cfg.image_height / env_cfg.image_width))
-            fov = (h, v)
+        camera = getattr(env_cfg, "camera", None)  # uav_sim CameraConfig of an EnvConfig
+        if camera is not None:
+            fov = (float(camera.hfov_deg), float(camera.vfov_deg))
         if hasattr(space, "n"):
             table = env_cfg.discrete_table() if hasattr(env_cfg, "discrete_table") else None
             return cls(config, n_actions=int(space.n), max_range_m=max_range, seed=seed, fov_deg=fov,
