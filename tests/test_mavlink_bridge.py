@@ -280,4 +280,4 @@ def test_shipped_yaml_lists_every_parameter_with_its_default() -> None:
     from dacsac_drone.mavlink_bridge import PARAMETERS
 
     shipped = yaml.safe_load(PARAMS_FILE.read_text())["/**"]["ros__parameters"]
-    assert shipped == {name: default for name, (default, _, _) in PARAMETERS.items()}
+    assert shipped == {name: default for name, (default, _, _, _) in PARAMETERS.items()}

@@ -86,7 +86,7 @@ def test_dacsac_ros_depends_on_no_dacsac_package_and_the_node_packages_on_it() -
         return {e.text.strip() for e in root if e.tag.endswith("depend") and e.text}
 
     assert not {d for d in deps("dacsac_ros") if d.startswith("dacsac")}, deps("dacsac_ros")
-    for package in ("uav_sim", "dacsac_policy", "dacsac_trainer"):
+    for package in ("uav_sim", "dacsac_policy", "dacsac_trainer", "dacsac_drone"):
         assert "dacsac_ros" in deps(package), f"{package}/package.xml lacks dacsac_ros"
 
 

@@ -36,10 +36,10 @@ from collections.abc import Callable
 from typing import Any
 
 import rclpy
+from dacsac_ros.params import ParameterTable, declare_parameters, float_range, int_range
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.logging import get_logger
@@ -62,50 +62,46 @@ HEARTBEAT_PERIOD_S = 1.0
 LOG_THROTTLE_S = 5.0
 
 
-def _floats(lo: float, hi: float) -> dict[str, Any]:
-    return {"floating_point_range": [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]}
-
-
-def _ints(lo: int, hi: int) -> dict[str, Any]:
-    return {"integer_range": [IntegerRange(from_value=lo, to_value=hi, step=1)]}
-
-
-# name: (default, description, range). All are read-only: the safety envelope is fixed per flight.
-PARAMETERS: dict[str, tuple[Any, str, dict[str, Any]]] = {
+# name: (default, description, range, read_only). All read-only: the safety envelope is fixed per flight.
+PARAMETERS: ParameterTable = {
     "mavlink_url": ("udpin:0.0.0.0:14540", "pymavlink connection: udpin:HOST:PORT, udpout:HOST:PORT, "
-                    "tcp:HOST:PORT or a serial device such as /dev/ttyACM0", {}),
-    "baud": (57600, "serial baud rate (serial URLs only)", _ints(1200, 4_000_000)),
-    "source_system": (1, "the bridge's MAVLink system id (usually the vehicle's)", _ints(1, 255)),
+                    "tcp:HOST:PORT or a serial device such as /dev/ttyACM0", {}, True),
+    "baud": (57600, "serial baud rate (serial URLs only)", int_range(1200, 4_000_000), True),
+    "source_system": (1, "the bridge's MAVLink system id (usually the vehicle's)", int_range(1, 255), True),
     "source_component": (191, "the bridge's component id (191 = MAV_COMP_ID_ONBOARD_COMPUTER)",
-                         _ints(1, 255)),
-    "target_system": (1, "the autopilot's system id", _ints(1, 255)),
+                         int_range(1, 255), True),
+    "target_system": (1, "the autopilot's system id", int_range(1, 255), True),
     "target_component": (1, "the autopilot's component id (0 = any component of target_system)",
-                         _ints(0, 255)),
-    "setpoint_rate": (20.0, "Hz at which setpoints stream (PX4 offboard needs > 2 Hz)", _floats(10.0, 100.0)),
-    "setpoint_frame": ("body_offset_ned", "MAVLink velocity frame: body_offset_ned | body_ned", {}),
-    "stream_in_hold": (True, "in hold, stream zero-velocity setpoints (true) or heartbeats only", {}),
+                         int_range(0, 255), True),
+    "setpoint_rate": (20.0, "Hz at which setpoints stream (PX4 offboard needs > 2 Hz)",
+                      float_range(10.0, 100.0), True),
+    "setpoint_frame": ("body_offset_ned", "MAVLink velocity frame: body_offset_ned | body_ned", {}, True),
+    "stream_in_hold": (True, "in hold, stream zero-velocity setpoints (true) or heartbeats only", {}, True),
     "cmd_timeout": (0.5, "s without cmd_vel after which the bridge commands zero velocity",
-                    _floats(0.05, 5.0)),
+                    float_range(0.05, 5.0), True),
     "autopilot_timeout": (3.0, "s without an autopilot heartbeat before the link counts as lost (-> hold)",
-                          _floats(0.5, 30.0)),
+                          float_range(0.5, 30.0), True),
     "odom_timeout": (0.5, "s without LOCAL_POSITION_NED before odometry counts as stale (-> zero)",
-                     _floats(0.05, 5.0)),
-    "fence_x_min": (-2.0, "geofence, odom ENU x min (m)", _floats(-1e4, 1e4)),
-    "fence_x_max": (30.0, "geofence, odom ENU x max (m)", _floats(-1e4, 1e4)),
-    "fence_y_min": (-5.0, "geofence, odom ENU y min (m)", _floats(-1e4, 1e4)),
-    "fence_y_max": (5.0, "geofence, odom ENU y max (m)", _floats(-1e4, 1e4)),
-    "altitude_min": (0.3, "lowest odom z (m above the autopilot's local origin)", _floats(-1e3, 1e3)),
-    "altitude_max": (3.0, "highest odom z (m above the autopilot's local origin)", _floats(-1e3, 1e3)),
+                     float_range(0.05, 5.0), True),
+    "fence_x_min": (-2.0, "geofence, odom ENU x min (m)", float_range(-1e4, 1e4), True),
+    "fence_x_max": (30.0, "geofence, odom ENU x max (m)", float_range(-1e4, 1e4), True),
+    "fence_y_min": (-5.0, "geofence, odom ENU y min (m)", float_range(-1e4, 1e4), True),
+    "fence_y_max": (5.0, "geofence, odom ENU y max (m)", float_range(-1e4, 1e4), True),
+    "altitude_min": (0.3, "lowest odom z (m above the autopilot's local origin)",
+                     float_range(-1e3, 1e3), True),
+    "altitude_max": (3.0, "highest odom z (m above the autopilot's local origin)",
+                     float_range(-1e3, 1e3), True),
     "fence_horizon": (1.0, "s of look-ahead: a velocity that would cross a face within it is zeroed",
-                      _floats(0.0, 10.0)),
-    "max_horizontal_speed": (2.0, "limit on the horizontal speed (m/s)", _floats(0.0, 15.0)),
-    "max_vertical_speed": (1.0, "limit on |vz| (m/s)", _floats(0.0, 5.0)),
-    "max_yaw_rate": (1.0471975511965976, "limit on |yaw rate| (rad/s)", _floats(0.0, 6.3)),
-    "cmd_frame_id": ("base_link", "accepted cmd_vel header.frame_id (an empty frame_id is accepted too)", {}),
-    "odom_frame_id": ("odom", "header.frame_id of odom", {}),
-    "base_frame_id": ("base_link", "child_frame_id of odom", {}),
-    "poll_period": (0.005, "s between reads of the MAVLink connection", _floats(0.001, 0.1)),
-    "diagnostics_period": (1.0, "s between /diagnostics messages", _floats(0.1, 60.0)),
+                      float_range(0.0, 10.0), True),
+    "max_horizontal_speed": (2.0, "limit on the horizontal speed (m/s)", float_range(0.0, 15.0), True),
+    "max_vertical_speed": (1.0, "limit on |vz| (m/s)", float_range(0.0, 5.0), True),
+    "max_yaw_rate": (1.0471975511965976, "limit on |yaw rate| (rad/s)", float_range(0.0, 6.3), True),
+    "cmd_frame_id": ("base_link", "accepted cmd_vel header.frame_id (an empty frame_id is accepted too)",
+                     {}, True),
+    "odom_frame_id": ("odom", "header.frame_id of odom", {}, True),
+    "base_frame_id": ("base_link", "child_frame_id of odom", {}, True),
+    "poll_period": (0.005, "s between reads of the MAVLink connection", float_range(0.001, 0.1), True),
+    "diagnostics_period": (1.0, "s between /diagnostics messages", float_range(0.1, 60.0), True),
 }
 
 
@@ -154,10 +150,7 @@ class MavlinkBridge(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("mavlink_bridge", **kwargs)
-        for name, (default, text, extra) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=True,
-                                                                      **extra))
-        self.p: dict[str, Any] = {name: self.get_parameter(name).value for name in PARAMETERS}
+        self.p: dict[str, Any] = declare_parameters(self, PARAMETERS)
         error = validate_parameters(self.p)
         if error:
             raise ValueError(error)
