@@ -62,12 +62,18 @@ class Agent:
         self.cfg = cfg
         self.actor_cfg = actor_cfg
         self.gen = generator
-        self.critic = Critic(actor_cfg)
+        # channels_last (NHWC) weights: oneDNN then runs the trunk's convs, pools and their backward in
+        # NHWC, about 13 % less time per update at batch 128 on the 2-core CPU (interleaved A/B in one
+        # process, median of 15 blocks: 20.1 vs 23.1 ms). Values are unchanged; exported weights are
+        # made contiguous (dacsac_policy.weights.encode_weights).
+        self.critic = Critic(actor_cfg).to(memory_format=torch.channels_last)
         self.critic_target = copy.deepcopy(self.critic)
         for p in self.critic_target.parameters():
             p.requires_grad_(False)
         shared = cfg.network.actor_shares_encoder
         self.actor = Actor(actor_cfg, encoder=self.critic.encoder if shared else None)
+        if not shared:
+            self.actor.encoder.to(memory_format=torch.channels_last)
         actor_params = self.actor.head_params() if shared else list(self.actor.parameters())
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.sac.critic_lr, fused=True)
         self.actor_opt = torch.optim.Adam(actor_params, lr=cfg.sac.actor_lr, fused=True)
@@ -96,7 +102,7 @@ class Agent:
         opt.zero_grad(set_to_none=True)
         loss.backward()
         if self.cfg.sac.grad_clip:
-            nn.utils.clip_grad_norm_(params, self.cfg.sac.grad_clip)
+            nn.utils.clip_grad_norm_(params, self.cfg.sac.grad_clip, foreach=True)
         opt.step()
 
     def _update_targets(self) -> None:
