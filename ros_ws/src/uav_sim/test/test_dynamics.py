@@ -1,5 +1,6 @@
 """Kinematic drone: first-order tracking, acceleration limits, altitude hold, seeded noise."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -58,14 +59,31 @@ def test_altitude_hold_returns_to_reference():
     assert s.pos[0, 2] == pytest.approx(1.5, abs=0.01)
 
 
-def test_gust_pushes_altitude():
+def _fly_gust(cfg: DynamicsConfig, gust: float, steps: int = 12) -> list[float]:
+    """Altitudes (m) each 0.25 s step after a gust of ``gust`` m/s starts at 1.5 m."""
     s = DroneBatch.zeros(1)
     s.reset_one(0, np.array([2.0, 0.0, 1.5]), 0.0)
-    noise = np.array([[0.0, 0.0, 1.0, 2.0]])  # a 2 m/s upward gust starts
-    integrate(s, np.ones(1), np.zeros(1), noise, np.ones(1, bool), 0.25, QUIET)
-    for _ in range(4):
-        integrate(s, np.ones(1), np.zeros(1), np.zeros((1, 4)), np.ones(1, bool), 0.25, QUIET)
-    assert s.pos[0, 2] > 1.5 + 0.5  # the 1 m/s climb-rate limit cannot cancel a 2 m/s gust
+    noise = np.array([[0.0, 0.0, 1.0, gust]])
+    z = []
+    for i in range(steps):
+        integrate(s, np.ones(1), np.zeros(1), noise if i == 0 else np.zeros((1, 4)), np.ones(1, bool),
+                  0.25, cfg)
+        z.append(float(s.pos[0, 2]))
+    return z
+
+
+def test_unrejected_gust_pushes_altitude():
+    cfg = dataclasses.replace(QUIET, gust_rejection_tau=0.0)
+    z = _fly_gust(cfg, 2.0, steps=5)
+    assert z[-1] > 1.5 + 0.5  # the 1 m/s climb-rate limit cannot cancel a 2 m/s gust
+
+
+def test_altitude_loop_rejects_a_gust():
+    z = _fly_gust(QUIET, 2.0)  # 2.6 sigma of the default turbulence
+    assert 0.1 < max(z) - 1.5 < 2.0 * 0.3  # pushed up by less than gust x tau, far from an overrun
+    assert abs(z[-1] - 1.5) < 0.05
+    slower = _fly_gust(dataclasses.replace(QUIET, gust_rejection_tau=0.6), 2.0)
+    assert max(slower) > max(z)
 
 
 def test_inactive_drones_do_not_move_and_noise_is_seeded():

@@ -83,7 +83,7 @@ def test_height_overrun_from_a_gust(tmp_path):
 
     p = tmp_path / "empty.yaml"
     p.write_text("name: empty\nstart: {x: 2.0}\n")
-    cfg = EnvConfig(dynamics=DynamicsConfig(gust_probability=1.0, gust_speed_std=3.0))
+    cfg = EnvConfig(dynamics=DynamicsConfig(gust_probability=1.0, gust_speed_std=3.0, gust_rejection_tau=0.0))
     env = CorridorEnv(str(p), seed=0, config=cfg)
     env.reset()
     _, info, term, _ = _fly(env, np.array([1.0, 0.0]))

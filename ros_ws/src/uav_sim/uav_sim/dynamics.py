@@ -3,8 +3,11 @@
 Commands are the body-frame forward speed v_cmd (m/s) and yaw rate w_cmd (rad/s). Each is tracked by
 a first-order lag (time constants `speed_tau`, `yaw_rate_tau`) whose change per substep is clipped by
 the acceleration limits. Altitude is held at the reference by a proportional climb-rate controller
-(gain `altitude_gain`, climb rate clipped at `max_climb_rate`); a seeded vertical gust process can push
-the drone off, so a height overrun can happen (rarely with the defaults). Roll and pitch are zero by
+(gain `altitude_gain`, climb rate clipped at `max_climb_rate`). A seeded vertical gust process
+disturbs it; the autopilot's vertical velocity loop (integral action, as in PX4's multicopter velocity
+controller) rejects a gust within `gust_rejection_tau`, so the drone is pushed by a decaying remainder of
+it, not by the full gust for as long as it blows. A height overrun then needs a gust far outside the
+default turbulence (set `gust_rejection_tau` 0 for a drone with no such loop). Roll and pitch are zero by
 construction: the body, and so the camera, stays level (the analytic depth caster relies on this).
 
 The drone is kinematic: PyBullet (scene.py) holds its collision body, placed at the integrated pose.
@@ -28,8 +31,15 @@ class DynamicsConfig:
     (m/s^2) and max_yaw_accel (rad/s^2) limit the change per substep; altitude_gain (1/s) and
     max_climb_rate (m/s) form the altitude hold. Noise (seeded): Gaussian speed_noise_std (m/s) and
     yaw_rate_noise_std (rad/s) on the commands each step; a vertical gust starts with probability
-    gust_probability per step, speed ~ N(0, gust_speed_std) m/s, lasting gust_duration s. With the
-    defaults about 1-2 % of 150-step episodes end in a height overrun.
+    gust_probability per step, speed ~ N(0, gust_speed_std) m/s, lasting gust_duration s.
+
+    Gust figures: gust_speed_std 0.77 m/s is the vertical turbulence intensity of the Dryden model at
+    low altitude, sigma_w = 0.1 W20, for light turbulence (W20 = 15 kt = 7.7 m/s wind at 20 ft;
+    MIL-F-8785C / MIL-HDBK-1797), which is generous for the paper's closed corridor.
+    gust_rejection_tau (s): the time constant with which the flight controller's vertical velocity loop
+    cancels a new gust (the drone feels gust * exp(-t / tau), t since the gust began); 0.3 s is a
+    modelling choice for a loop of about 0.5 Hz bandwidth, not a measured figure; 0 = no rejection
+    (the gust adds to the climb rate for its whole duration, against the max_climb_rate limit).
     """
 
     substeps: int = 5
@@ -42,8 +52,9 @@ class DynamicsConfig:
     speed_noise_std: float = 0.05
     yaw_rate_noise_std: float = 0.02
     gust_probability: float = 0.0005
-    gust_speed_std: float = 1.5
+    gust_speed_std: float = 0.77
     gust_duration: float = 1.5
+    gust_rejection_tau: float = 0.3
 
 
 @dataclass
@@ -132,7 +143,14 @@ def integrate(
     x, y, z = s.pos[idx, 0], s.pos[idx, 1], s.pos[idx, 2]
     yaw, v, w, z_ref = s.yaw[idx], s.v[idx], s.w[idx], s.z_ref[idx]
     vz = s.vz[idx]
-    gust = np.where(gust_left > 0.0, gust_vz, 0.0)
+    tau = float(cfg.gust_rejection_tau)
+
+    def felt(left: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The part of the active gust the altitude loop has not cancelled yet (m/s)."""
+        g = np.where(left > 0.0, gust_vz, 0.0)
+        return g * np.exp(-(cfg.gust_duration - left) / tau) if tau > 0.0 else g
+
+    gust = felt(gust_left)
     hist = []
     for _ in range(n_sub):
         v_new = np.maximum(v + np.minimum(np.maximum((v_target - v) * a_v, -dv_max), dv_max), 0.0)
@@ -147,7 +165,7 @@ def integrate(
         yaw = (yaw_new + np.pi) % (2.0 * np.pi) - np.pi
         v, w = v_new, w_new
         gust_left = np.maximum(gust_left - dt, 0.0)
-        gust = np.where(gust_left > 0.0, gust, 0.0)
+        gust = felt(gust_left)
         hist.append((x, y, z, yaw))
     out[idx] = np.array(hist).transpose(2, 0, 1)
     s.pos[idx, 0], s.pos[idx, 1], s.pos[idx, 2] = x, y, z
