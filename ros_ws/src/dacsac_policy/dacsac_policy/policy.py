@@ -28,6 +28,9 @@ DEFAULT_FOV_DEG = (90.0, 90.0)  # uav_sim EnvConfig: hfov 90 deg, square image; 
 # uav_sim EnvConfig().discrete_table() (forward, turn left, turn right as (v m/s, yaw rate rad/s)), for
 # categorical payloads without "discrete_actions" (made before the table travelled in the payload)
 DEFAULT_DISCRETE_ACTIONS = ((2.0, 0.0), (1.25, 1.0471975511965976), (1.25, -1.0471975511965976))
+# payload meta "exploration": how a sampling (training) policy picks actions
+EXPLORE_POLICY = "policy"  # sample the actor's distribution
+EXPLORE_UNIFORM = "uniform"  # the learner's data-acquisition stage: uniform random actions
 
 
 class Policy:
@@ -42,6 +45,10 @@ class Policy:
     REP 118 invalid pixels (dacsac_policy.preprocess: fill, near or far). ``discrete_actions`` is the
     (v, yaw rate) of each action index of a categorical actor, the table it was trained with (payload
     meta "discrete_actions"; ``twist`` maps an action to it); None for continuous actors.
+    ``random_actions``: the payload came from a learner still in its data-acquisition stage (meta
+    "exploration" = "uniform", the paper's random first stage): sampled actions (``deterministic``
+    False) are then uniform over the action bounds or the discrete table, not the untrained actor's;
+    deterministic actions always come from the network.
     """
 
     def __init__(
@@ -70,6 +77,7 @@ class Policy:
             validate_state_dict(state_dict, self.actor)
             self.actor.load_state_dict(state_dict)
         self._gen = torch.Generator().manual_seed(seed if seed is not None else 0)
+        self.random_actions = False
 
     # construction -----------------------------------------------------------------------------
     @classmethod
@@ -83,8 +91,10 @@ class Policy:
         except (TypeError, ValueError) as exc:
             raise WeightsError(f"weights payload has an invalid actor config: {exc}") from exc
         max_range = float(meta.get("max_range_m", DEFAULT_MAX_RANGE_M))
-        return cls(cfg, state, version=meta["version"], max_range_m=max_range, seed=seed,
-                   fov_deg=_fov_of(meta), discrete_actions=_discrete_of(meta))
+        policy = cls(cfg, state, version=meta["version"], max_range_m=max_range, seed=seed,
+                     fov_deg=_fov_of(meta), discrete_actions=_discrete_of(meta))
+        policy.random_actions = _exploration_of(meta) == EXPLORE_UNIFORM
+        return policy
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, seed: int | None = None) -> Policy:
@@ -134,6 +144,7 @@ class Policy:
             p.requires_grad_(False)
         self.actor = fresh
         self.version = meta["version"]
+        self.random_actions = _exploration_of(meta) == EXPLORE_UNIFORM
         return self.version
 
     # acting -----------------------------------------------------------------------------------
@@ -162,7 +173,9 @@ class Policy:
     @torch.inference_mode()
     def act(self, depth_m: np.ndarray, state: Any = None, deterministic: bool = True) -> np.ndarray | int:
         """One observation -> physical action (float32 [v m/s, yaw rate rad/s]) or discrete index."""
-        x, s = self.prepare(depth_m, state)
+        x, s = self.prepare(depth_m, state)  # validates the observation even when acting at random
+        if self.random_actions and not deterministic:
+            return self.random_action()
         actor = self.actor
         feat = actor.encoder(x, s)
         if self.config.kind == "categorical":
@@ -178,6 +191,24 @@ class Policy:
             eps = torch.randn(mean.shape, generator=self._gen)
             a, _ = squashed_gaussian_sample(mean, log_std, eps)
         return actor.to_physical(a)[0].numpy().astype(np.float32)
+
+
+    def random_action(self) -> np.ndarray | int:
+        """A uniform action: an index of the discrete table, or uniform within the physical bounds."""
+        if self.config.kind == "categorical":
+            return int(torch.randint(self.config.n_actions, (1,), generator=self._gen).item())
+        low = torch.tensor(self.config.action_low, dtype=torch.float32)
+        high = torch.tensor(self.config.action_high, dtype=torch.float32)
+        u = torch.rand(low.shape, generator=self._gen)
+        return (low + u * (high - low)).numpy().astype(np.float32)
+
+
+def _exploration_of(meta: dict[str, Any]) -> str:
+    """A payload's meta "exploration": EXPLORE_UNIFORM or EXPLORE_POLICY (the default)."""
+    value = str(meta.get("exploration", EXPLORE_POLICY))
+    if value not in (EXPLORE_UNIFORM, EXPLORE_POLICY):
+        raise WeightsError(f"weights payload has an unknown exploration {value!r}")
+    return value
 
 
 def _fov_of(meta: dict[str, Any]) -> tuple[float, float]:

@@ -286,7 +286,9 @@ class PolicyNode(Node):
         if msg.version != version:
             self._warn("weights_version", f"policy/weights message says version {msg.version}, "
                        f"its payload {version}; using the payload's")
-        self.get_logger().info(f"weights swapped in: version {version}")
+        stage = (" (data acquisition: uniform random actions while sampling)"
+                 if self.policy.random_actions else "")
+        self.get_logger().info(f"weights swapped in: version {version}{stage}")
 
     def _on_camera_info(self, msg: CameraInfo) -> None:
         k = msg.k
@@ -496,6 +498,9 @@ class PolicyNode(Node):
             "inferences_in_period": str(len(lat)),
             "mode": str(self.p["mode"]),
             "deterministic": str(bool(self.p["deterministic"])).lower(),
+            # uniform: the trainer's data-acquisition stage (sampled actions are uniform random)
+            "exploration": "none" if self.policy is None else (
+                "uniform" if self.policy.random_actions else "policy"),
             "emergency_stop": str(self._estop).lower(),
             "sensor_qos": str(self.p["sensor_qos"]),
             "invalid_depth": str(self.p["invalid_depth"]),

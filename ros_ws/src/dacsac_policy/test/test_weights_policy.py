@@ -130,3 +130,40 @@ def test_committed_actor_accepts_pushes_with_float64_bounds():
     other = {**cfg64, "hidden_dim": cfg64["hidden_dim"] * 2}
     with pytest.raises(WeightsError, match="different actor config"):
         policy.load_weights(encode_weights(state, {"version": policy.version + 1, "config": other}))
+
+
+@pytest.mark.parametrize("kind", ["gaussian", "categorical"])
+def test_uniform_exploration_payload_samples_uniform_actions(kind):
+    """A payload of a learner in its data-acquisition stage (meta exploration "uniform"): sampled actions
+    are uniform over the bounds (or the table), a seeded stream; deterministic ones are the network's;
+    a later "policy" payload switches sampling back to the actor."""
+    cfg = ActorConfig(kind=kind)
+    torch.manual_seed(0)
+    actor = Actor(cfg)
+    meta = {"version": 0, "config": cfg.to_dict()}
+    uniform = encode_weights(actor.state_dict(), {**meta, "exploration": "uniform"})
+    policy = Policy.from_weights(uniform, seed=3)
+    assert policy.random_actions
+    depth = np.full((1, 64, 64), 5.0, np.float32)
+    state = np.array([1.0, 0.0], np.float32)
+    sampled = [policy.act(depth, state, deterministic=False) for _ in range(400)]
+    stream = Policy.from_weights(uniform, seed=3)
+    assert all(np.array_equal(a, stream.random_action()) for a in sampled)  # exactly the seeded stream
+    net = Policy.from_weights(encode_weights(actor.state_dict(), meta))
+    assert not net.random_actions
+    assert np.array_equal(policy.act(depth, state), net.act(depth, state))  # deterministic: the network
+    if kind == "categorical":
+        assert sorted(set(sampled)) == [0, 1, 2]
+    else:
+        a = np.stack(sampled)
+        low, high = np.array(cfg.action_low), np.array(cfg.action_high)
+        assert (a >= low).all() and (a <= high).all()
+        # uniform: each quarter of each bound's range gets about a quarter of the samples
+        quarters = np.floor((a - low) / (high - low) * 4).clip(0, 3)
+        for d in range(a.shape[1]):
+            counts = np.bincount(quarters[:, d].astype(int), minlength=4)
+            assert counts.min() > 60, counts
+    policy.load_weights(encode_weights(actor.state_dict(), {**meta, "version": 1, "exploration": "policy"}))
+    assert not policy.random_actions
+    with pytest.raises(WeightsError, match="exploration"):
+        Policy.from_weights(encode_weights(actor.state_dict(), {**meta, "exploration": "greedy"}))

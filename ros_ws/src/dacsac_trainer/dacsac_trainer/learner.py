@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from dacsac_policy.policy import DEFAULT_FOV_DEG
+from dacsac_policy.policy import DEFAULT_FOV_DEG, EXPLORE_POLICY, EXPLORE_UNIFORM
 from dacsac_policy.preprocess import depth_to_input
 from dacsac_policy.weights import encode_weights
 
@@ -146,6 +146,12 @@ class Learner:
         x, s = self._split_obs(obs)
         st = torch.from_numpy(s)[None] if self.state_dim else None
         return self.agent.act(torch.from_numpy(x)[None], st, deterministic)
+
+    @property
+    def in_warmup(self) -> bool:
+        """True while the learned episodes hold fewer than ``learning.warmup_steps`` transitions: the
+        data-acquisition stage [paper IV.D], random actions (checked per episode over ROS)."""
+        return self.total_steps < self.config.learning.warmup_steps
 
     def random_action(self) -> np.ndarray | int:
         if self.discrete:
@@ -284,6 +290,9 @@ class Learner:
             "config": self.actor_config.to_dict(),
             "max_range_m": self.max_range_m,
             "fov_deg": list(self.fov_deg),
+            # a policy node that samples (training) acts uniformly while the learner is still in its
+            # data-acquisition stage, as ``act`` does in-process
+            "exploration": EXPLORE_UNIFORM if self.in_warmup else EXPLORE_POLICY,
         }
         if self.discrete_actions is not None:
             meta["discrete_actions"] = [list(a) for a in self.discrete_actions]
