@@ -200,7 +200,8 @@ def test_ros_train_ctrl_c_checkpoints_reaps_and_resumes(repo_root: Path, tmp_pat
     assert "shutdown requested: saving the final checkpoint" in (out / "logs" / "trainer.log").read_text()
 
     # Resume: the budget counts the episodes already learned.
-    result = subprocess.run([*base, "--episodes", str(done + 2), "--resume", "--eval-rounds", "1"],
+    result = subprocess.run([*base, "--episodes", str(done + 2), "--resume", "--eval-rounds", "1",
+                             "--eval-final"],
                             env=ros_env, capture_output=True, text=True, timeout=180)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     summary = json.loads((out / "trainer_summary.json").read_text())

@@ -249,9 +249,11 @@ LEARNER_YAML = "ros_ws/src/dacsac_trainer/config/ros_test_learner.yaml"
 
 
 def _probed_run(repo_root: Path, tmp_path: Path, ros_env: dict[str, str], inject_s: float,
-                trainer_parameters: dict, stack_overrides: dict, **options):
+                trainer_parameters: dict, stack_overrides: dict, learner_yaml: Path | None = None,
+                **options):
     """ros_test.yaml's stack in tmp_path/run (one simulator, Env1) while PROBE records /sim0 and injects
-    junk for inject_s seconds; returns (StackResult, the probe's record file, the probe's output)."""
+    junk for inject_s seconds; returns (StackResult, the probe's record file, the probe's output).
+    ``learner_yaml``: the learner config (default ros_test_learner.yaml)."""
     from dacsac_trainer.launcher import config, supervise
 
     out = tmp_path / "run"
@@ -263,7 +265,8 @@ def _probed_run(repo_root: Path, tmp_path: Path, ros_env: dict[str, str], inject
                              start_new_session=True)
     try:
         opts = config.StackOptions(config_path=cfg, world="env1", num_sims=1, out_dir=out,
-                                   train_config=str(repo_root / LEARNER_YAML), report=False, progress=False,
+                                   train_config=str(learner_yaml or repo_root / LEARNER_YAML),
+                                   report=False, progress=False,
                                    domain_id=int(ros_env["ROS_DOMAIN_ID"]), discovery="LOCALHOST", **options)
         opts.trainer_parameters = trainer_parameters
         result = supervise.run_stack(opts)
@@ -369,6 +372,107 @@ def test_discrete_actions_over_three_processes(repo_root: Path, tmp_path: Path,
     actions = np.concatenate([p.action[p.valid] for p in learner.pool.pools.values()])
     assert actions.shape[1] == 1 and len(actions) > 0
     assert set(np.unique(actions).tolist()) <= {0.0, 1.0, 2.0}
+
+
+@pytest.mark.ros
+def test_warmup_stage_over_ros_flies_uniform_random_actions(repo_root: Path, tmp_path: Path,
+                                                             ros_env: dict[str, str]) -> None:
+    """The paper's data-acquisition stage over ROS: until the learned episodes hold warmup_steps
+    transitions, the trainer's payloads say exploration "uniform" and the (sampling) policy node flies
+    uniform random actions, the seeded stream of Policy.random_action; after it, the actor's samples."""
+    import base64
+
+    import numpy as np
+    from dacsac_policy.policy import Policy
+
+    data = yaml.safe_load((repo_root / LEARNER_YAML).read_text())
+    data["learning"]["warmup_steps"] = 15
+    learner_yaml = tmp_path / "learner.yaml"
+    learner_yaml.write_text(yaml.safe_dump(data))
+    out = tmp_path / "run"
+    result, probe_out, _ = _probed_run(
+        repo_root, tmp_path, ros_env, 0.0, {"wait_for_policy_s": 30.0, "evaluate": False, "plot": False},
+        {}, learner_yaml=learner_yaml, episodes=5)
+    trainer_log = (out / "logs" / "trainer.log").read_text()
+    policy_log = (out / "logs" / "policy0.log").read_text()
+    assert result.returncode == 0, f"{result.reason}\n{trainer_log[-3000:]}"
+    rec = json.loads(probe_out.read_text())
+    payloads = {int(v): Policy.from_weights(base64.b64decode(p)) for v, p in rec["weights"].items()}
+    assert payloads[0].random_actions and "data acquisition" in policy_log
+
+    # Walk the learned episodes in order: every command of one flown while the policy held a "uniform"
+    # payload is a draw of the uniform stream of a Policy seeded as the node's (the launcher gives
+    # policy k the seed run seed + 1000 k + 1: 1 here), which continues
+    # across episodes (steps that were not learned, such as the simulator's first episode before the
+    # trainer's reset, take draws too); the actor's samples afterwards are none of them.
+    summary = json.loads((out / "trainer_summary.json").read_text())
+    rows = list(csv.DictReader((out / "episodes.csv").open()))
+    stream = Policy.from_weights(base64.b64decode(rec["weights"]["0"]), seed=1)
+    draws = np.stack([stream.random_action() for _ in range(len(rec["cmd"]) + 20)])
+
+    def drawn(c: list[float], atol: float) -> bool:
+        return bool(np.isclose(draws, np.asarray(c, np.float32), atol=atol).all(axis=1).any())
+
+    by_episode: dict[int, list[tuple[int, list[float]]]] = {}
+    for stamp, (episode_id, step) in rec["info"].items():
+        if stamp in rec["cmd"]:
+            by_episode.setdefault(episode_id, []).append((step, rec["cmd"][stamp]))
+    version, learned, warm, after = 0, 0, 0, 0
+    for ep, row in zip(summary["episode_log"], rows, strict=True):
+        cmds = [c for _, c in sorted(by_episode[ep["episode_id"]])]
+        if payloads[version].random_actions:
+            assert cmds and all(drawn(c, 1e-6) for c in cmds), (ep, cmds)
+            warm += 1
+        else:
+            assert cmds and not any(drawn(c, 1e-3) for c in cmds), (ep, cmds)
+            after += 1
+        learned += ep["steps"]
+        version = int(row["version"])
+        assert payloads[version].random_actions == (learned < 15), (learned, version)
+    assert warm >= 1 and after >= 1, (warm, after, [e["steps"] for e in summary["episode_log"]])
+
+
+@pytest.mark.ros
+def test_learn_while_flying_keeps_one_weight_version_per_episode(repo_root: Path, tmp_path: Path,
+                                                                  ros_env: dict[str, str]) -> None:
+    """learn_while_flying: the simulator is reset as soon as its episode ends and the episode is learned
+    meanwhile; every episode is still flown by one weight version (no swap mid-episode), the versions
+    only rise, and the budget holds (no episode is learned twice or lost)."""
+    import base64
+
+    import numpy as np
+    from dacsac_policy.policy import Policy
+    from dacsac_policy.preprocess import heading_state
+
+    out = tmp_path / "run"
+    result, probe_out, _ = _probed_run(
+        repo_root, tmp_path, ros_env, 0.0,
+        {"wait_for_policy_s": 30.0, "evaluate": False, "plot": False, "learn_while_flying": True},
+        {"/**/policy_node": {"deterministic": True}}, episodes=5)
+    trainer_log = (out / "logs" / "trainer.log").read_text()
+    assert result.returncode == 0, f"{result.reason}\n{trainer_log[-3000:]}"
+    summary = json.loads((out / "trainer_summary.json").read_text())
+    assert summary["episodes"] == 5 and len({e["episode_id"] for e in summary["episode_log"]}) == 5
+    rec = json.loads(probe_out.read_text())
+    policies = {int(v): Policy.from_weights(base64.b64decode(p)) for v, p in rec["weights"].items()}
+    steps: dict[int, list[str]] = {}
+    for stamp, (episode_id, _step) in sorted(rec["info"].items(), key=lambda kv: kv[1]):
+        if stamp in rec["cmd"] and stamp in rec["depth"] and stamp in rec["odom"]:
+            steps.setdefault(episode_id, []).append(stamp)
+    flown = []
+    for ep in summary["episode_log"]:
+        versions = None
+        for stamp in steps.get(ep["episode_id"], []):
+            h, w, data = rec["depth"][stamp]
+            depth = np.frombuffer(base64.b64decode(data), dtype=np.float32).reshape(h, w)
+            state = heading_state(*rec["odom"][stamp], *rec["goal"])
+            sent = np.array(rec["cmd"][stamp])
+            match = {v for v, pol in policies.items()
+                     if np.allclose(sent, pol.act(depth, state, deterministic=True), atol=1e-4)}
+            versions = match if versions is None else versions & match
+        assert versions, f"episode {ep['episode_id']}: no single weight version flew all its steps"
+        flown.append(max(versions))
+    assert flown == sorted(flown) and flown[-1] > 0, flown
 
 
 def _check_actions_follow_pushes(rec: dict, learned: list[dict]) -> None:

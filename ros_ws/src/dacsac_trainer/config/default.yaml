@@ -51,8 +51,11 @@ augment:
   pad: 2
 eval:
   every_episodes: 50          # deterministic evaluation during training; 0 = off
-  episodes: 20
-  keep_best: true             # best.pt = best evaluation [trial, paper IV.I "best model"]
+  episodes: 50                # rounds per evaluation: best.pt is chosen on them
+  keep_best: true             # best.pt = best complete evaluation [trial, paper IV.I "best model"]
+  target_success: 0.95        # an evaluation at or above it passes
+  stop_after_passes: 0        # end training after this many passing evaluations in a row (0 = never)
+  early_reject: false         # cut an evaluation short once it cannot pass (make_train_learner.yaml: true)
 offline:                      # dacsac train-offline, then dacsac train --resume on its checkpoint
   bc_weight: 1.0              # clone term on the success pool's rows (TD3+BC form) [TD3+BC]
   q_weight: 2.5               # TD3+BC lambda numerator [TD3+BC]

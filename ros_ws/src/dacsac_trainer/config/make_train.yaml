@@ -7,13 +7,15 @@
 /dacsac_stack:
   ros__parameters:
     world: env1
-    episodes: 150             # budget: 12-18 min on a 2-core CPU; Env1 success after it varied from run
-                              # to run (0.00 to 1.00 over 50 rounds in the runs in docs/ros.md)
+    episodes: 400             # cap; training normally ends earlier, when two evaluations in a row pass
+                              # (make_train_learner.yaml) or at time_budget_s
+    time_budget_s: 480.0      # training time (s): no episode starts after it; with start-up and the
+                              # final evaluation the run fits 10 minutes (docs/ros.md, make train)
     num_sims: 1
     out_dir: runs/make-train
     seed: 0
-    train_config: ""          # learner YAML (TrainConfig); "" = dacsac_trainer/config/default.yaml
-    eval_rounds: 50           # deterministic Env1 evaluation of the final checkpoint (in-process)
+    train_config: make_train_learner.yaml   # learner YAML (TrainConfig), relative to this file
+    eval_rounds: 100          # deterministic Env1 evaluation of best.pt and the final checkpoint (in-process)
     eval_world: env1
 
 /**/sim_node:
@@ -35,6 +37,8 @@
   ros__parameters:
     checkpoint_every: 25
     torch_threads: 1          # measured: 2 threads on a busy 2-core machine ran 9x slower than 1
+    learn_while_flying: true  # the simulator flies the next episode (fixed weights) while this one is
+                              # learned, instead of idling: docs/ros.md, make train
     save_buffers: true
     wait_for_policy_s: 20.0
     episode_flush_s: 5.0

@@ -15,9 +15,12 @@ from collections.abc import Sequence
 # (name, module, one-line help). ``bench`` groups its own sub-subcommands below.
 COMMANDS: list[tuple[str, str, str]] = [
     ("train", "dacsac_trainer.train", "train DAC-SAC in-process (no ROS) on one or more worlds"),
+    ("study", "dacsac_trainer.study", "DAC-SAC vs its ablations at an equal budget over seeds (Figs 15-19)"),
     ("eval", "dacsac_trainer.evaluate", "fly a checkpoint deterministically and report success rates"),
     ("info", "dacsac_trainer.info", "show versions, paths and the ROS discovery setting"),
     ("ros-train", "dacsac_trainer.launcher", "train over the ROS 2 nodes (sim, policy, trainer processes)"),
+    ("ros-train-seeds", "dacsac_trainer.launcher.seeds",
+     "ros-train once per seed: success, wall time and evaluation curves over seeds"),
     ("record", "dacsac_trainer.bags.recorder", "record the dacsac topics into a rosbag2 (MCAP) bag"),
     ("collect", "dacsac_trainer.bags.collect", "fly N episodes (trained, noisy or random) and record a bag"),
     ("train-offline", "dacsac_trainer.bags.offline", "train DAC-SAC from recorded bags alone (SAC + BC)"),

@@ -109,11 +109,22 @@ class AugmentConfig:
 
 @dataclass
 class EvalConfig:
-    """Periodic deterministic evaluation during ``dacsac train``; keep_best saves best.pt [trial]."""
+    """Periodic deterministic evaluation during ``dacsac train`` and ``trainer_node`` (train.py
+    ``periodic_evaluation``): ``episodes`` seeded rounds every ``every_episodes`` episodes; keep_best saves
+    the best as best.pt [trial, paper IV.I "best model"].
+
+    target_success: an evaluation at or above it *passes*. stop_after_passes: end training after this
+    many passing evaluations in a row (a held result, not one lucky evaluation; 0 = never stop early).
+    early_reject: stop an evaluation as soon as its failures exceed (1 - target_success) x episodes, so
+    it can no longer pass (a poor policy costs a few rounds, not all of them); its success_rate then
+    covers the rounds flown (``rounds`` and ``rejected`` say so). best.pt needs a complete evaluation."""
 
     every_episodes: int = 50
-    episodes: int = 20
+    episodes: int = 50
     keep_best: bool = True
+    target_success: float = 0.95
+    stop_after_passes: int = 0
+    early_reject: bool = False
 
 
 @dataclass
@@ -171,6 +182,10 @@ class TrainConfig:
             raise ConfigError("learning.update_ratio must be >= 0")
         if self.sac.batch_size < 1:
             raise ConfigError("sac.batch_size must be >= 1")
+        if not 0.0 <= self.eval.target_success <= 1.0:
+            raise ConfigError("eval.target_success must be in [0, 1]")
+        if self.eval.stop_after_passes < 0 or self.eval.every_episodes < 0 or self.eval.episodes < 0:
+            raise ConfigError("eval.every_episodes, eval.episodes and eval.stop_after_passes must be >= 0")
         o = self.offline
         if o.bc_weight < 0 or o.bc_final_weight < 0 or o.q_weight <= 0:
             raise ConfigError("offline.bc_weight and bc_final_weight must be >= 0, offline.q_weight > 0")
@@ -187,7 +202,9 @@ class TrainConfig:
         return _build(TrainConfig, d or {}, "config")
 
     @staticmethod
-    def from_yaml(path: str | Path) -> TrainConfig:
+    def from_yaml(path: str | Path, _seen: tuple[Path, ...] = ()) -> TrainConfig:
+        """A config file; a top-level ``extends: other.yaml`` (relative to this file) starts from that
+        file's config and merges this file's keys into it."""
         path = Path(path)
         try:
             data = yaml.safe_load(path.read_text())
@@ -195,8 +212,16 @@ class TrainConfig:
             raise ConfigError(f"cannot read config {path}: {exc}") from exc
         if data is not None and not isinstance(data, dict):
             raise ConfigError(f"config {path} must be a mapping at the top level")
+        data = dict(data or {})
+        base_name = data.pop("extends", None)
         try:
-            return TrainConfig.from_dict(data)
+            if base_name is None:
+                return TrainConfig.from_dict(data)
+            base_path = (path.parent / str(base_name)).resolve()
+            if base_path in _seen or base_path == path.resolve():
+                raise ConfigError(f"extends {base_name}: a config cannot extend itself")
+            base = TrainConfig.from_yaml(base_path, (*_seen, path.resolve()))
+            return base.with_overrides(data)
         except ConfigError as exc:
             raise ConfigError(f"{path}: {exc}") from exc
 

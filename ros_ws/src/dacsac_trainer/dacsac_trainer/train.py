@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from collections.abc import Callable
@@ -34,10 +35,11 @@ from dacsac_trainer.learner import Learner
 from dacsac_trainer.runlog import CSV_FIELDS, RunLog, plot_rewards, smooth
 from dacsac_trainer.transition import Transition
 
-__all__ = ["CSV_FIELDS", "EpisodeResult", "WorldCycle", "evaluate_learner", "main", "make_env",
+__all__ = ["CSV_FIELDS", "EpisodeResult", "HeldEvaluation", "WorldCycle",
+           "evaluate_learner", "main", "make_env",
            "periodic_evaluation", "plot_rewards", "resume_config", "run_episode", "smooth"]
 
-EVAL_FIELDS = ["episode", "success_rate", "mean_reward", "seconds"]
+EVAL_FIELDS = ["episode", "success_rate", "mean_reward", "rounds", "rejected", "passed", "seconds"]
 RESUME_SECTIONS = ("eval", "offline")  # what a --config changes in a resumed checkpoint's config
 
 @dataclass
@@ -83,18 +85,31 @@ def run_episode(
 
 
 def evaluate_learner(
-    learner: Learner, env: Any, episodes: int, seed: int, options: dict[str, Any] | None = None
-) -> dict[str, float]:
-    """Deterministic success rate and mean reward over ``episodes`` seeded rounds."""
-    results = [
-        run_episode(
-            env, lambda o: learner.act(o, deterministic=True), seed + i, options, keep_transitions=False
-        )
-        for i in range(episodes)
-    ]
+    learner: Learner,
+    env: Any,
+    episodes: int,
+    seed: int,
+    options: dict[str, Any] | None = None,
+    max_failures: int | None = None,
+) -> dict[str, Any]:
+    """Deterministic success rate and mean reward over ``episodes`` seeded rounds (round i: seed + i).
+
+    ``max_failures``: stop once more rounds than this have failed (the result can no longer pass);
+    the rates then cover the rounds flown, ``rounds`` < ``episodes`` and ``rejected`` is True."""
+    results: list[EpisodeResult] = []
+    failures = 0
+    for i in range(episodes):
+        r = run_episode(env, lambda o: learner.act(o, deterministic=True), seed + i, options,
+                        keep_transitions=False)
+        results.append(r)
+        failures += not r.success
+        if max_failures is not None and failures > max_failures:
+            break
     return {
         "success_rate": float(np.mean([r.success for r in results])) if results else 0.0,
         "mean_reward": float(np.mean([r.reward for r in results])) if results else 0.0,
+        "rounds": len(results),
+        "rejected": len(results) < episodes,
     }
 
 
@@ -109,21 +124,42 @@ def periodic_evaluation(
 ) -> dict[str, Any] | None:
     """The evaluation config ``eval`` asks for after episode ``number``, else None.
 
-    Every ``eval.every_episodes`` episodes: ``eval.episodes`` deterministic rounds from ``seed``; with
-    ``eval.keep_best`` a success rate above ``best_success`` saves the actor as ``out_dir/best.pt``
-    (``"best": True`` in the result). Returns success_rate, mean_reward, episode and seconds."""
+    Every ``eval.every_episodes`` episodes: ``eval.episodes`` deterministic rounds from ``seed`` (cut
+    short once they cannot pass with ``eval.early_reject``); with ``eval.keep_best`` a complete
+    evaluation whose success rate is above ``best_success`` saves the actor as ``out_dir/best.pt``
+    (``"best": True`` in the result). Returns success_rate, mean_reward, rounds, rejected, passed
+    (success_rate >= eval.target_success over all rounds), episode and seconds."""
     e = learner.config.eval
     if not (e.every_episodes and e.episodes and number % e.every_episodes == 0):
         return None
     t0 = time.perf_counter()
-    ev: dict[str, Any] = evaluate_learner(learner, env, e.episodes, seed=seed, options=options)
+    max_failures = math.floor((1.0 - e.target_success) * e.episodes + 1e-9) if e.early_reject else None
+    ev: dict[str, Any] = evaluate_learner(learner, env, e.episodes, seed=seed, options=options,
+                                          max_failures=max_failures)
     ev["episode"] = number
-    if e.keep_best and ev["success_rate"] > best_success:
+    ev["passed"] = bool(not ev["rejected"] and ev["success_rate"] >= e.target_success)
+    if e.keep_best and not ev["rejected"] and ev["success_rate"] > best_success:
         save_checkpoint(learner, Path(out_dir) / "best.pt", include_buffers=False,
                         extra={"episode": number, **ev})
         ev["best"] = True
     ev["seconds"] = round(time.perf_counter() - t0, 2)
     return ev
+
+
+class HeldEvaluation:
+    """Counts passing periodic evaluations in a row; ``stop`` once ``eval.stop_after_passes`` have
+    passed consecutively (a rejected or failing evaluation starts the count again)."""
+
+    def __init__(self, stop_after_passes: int, passes: int = 0) -> None:
+        self.stop_after_passes = int(stop_after_passes)
+        self.passes = int(passes)
+
+    def record(self, ev: dict[str, Any]) -> None:
+        self.passes = self.passes + 1 if ev.get("passed") else 0
+
+    @property
+    def stop(self) -> bool:
+        return self.stop_after_passes > 0 and self.passes >= self.stop_after_passes
 
 
 class WorldCycle:
@@ -252,6 +288,7 @@ def main(args: argparse.Namespace) -> int:
             best = ev["success_rate"] if ev.get("best") else best
     from tqdm import tqdm
 
+    held = HeldEvaluation(cfg.eval.stop_after_passes)
     bar = tqdm(range(start, args.episodes), initial=start, total=args.episodes, disable=args.quiet, unit="ep")
     t_run = time.perf_counter()
     for ep in bar:
@@ -271,13 +308,19 @@ def main(args: argparse.Namespace) -> int:
         if ev is not None:
             log.log_evaluation(ep + 1, ev["success_rate"], ev["mean_reward"])
             log.append_csv("eval.csv", EVAL_FIELDS, ev)
+            held.record(ev)
             if ev.get("best"):
                 best = ev["success_rate"]
-        if (ep + 1) % max(1, args.checkpoint_every) == 0 or ep + 1 == args.episodes:
+        done = held.stop or ep + 1 == args.episodes
+        if (ep + 1) % max(1, args.checkpoint_every) == 0 or done:
             state = {"episode": ep + 1, "best_success": best, **log.history()}
             if offline_updates is not None:
                 state["offline_updates"] = offline_updates  # a resume continues the fine-tuning schedule
             save_checkpoint(learner, out / "last.pt", include_buffers=not args.no_buffers, extra=state)
+        if held.stop:
+            print(f"dacsac train: {held.passes} evaluations in a row at >= {cfg.eval.target_success:.0%} "
+                  f"by episode {ep + 1}: stopping", file=sys.stderr)
+            break
     log.close()
     log.plot(f"{cfg.algo} on {args.world}")
     summary = log.write_summary(best_eval_success=best, total_updates=learner.total_updates,

@@ -29,6 +29,14 @@ mapped back to the index of the entry of the discrete action table (uav_sim EnvC
 the config's env section, also sent in the weights payload, so the policy node publishes exactly those
 twists) it matches; a command that matches none is counted in bad_commands and left out.
 
+Data acquisition [paper IV.D]: until the learned episodes hold ``learning.warmup_steps`` transitions,
+the pushed payloads say exploration "uniform" and a sampling policy node flies uniform random actions
+(as ``Learner.act`` does in-process). Training ends at the ``episodes`` budget, at ``time_budget_s``, or
+once ``eval.stop_after_passes`` periodic evaluations in a row reach ``eval.target_success`` (learner
+config; eval.csv lists every evaluation). ``learn_while_flying``: a simulator is reset as soon as its
+episode ends and flies the next one with the newest weights already made while the learner works on
+the finished one (one episode ahead at most; weights still change only between its episodes).
+
 A reset without an answer within ``reset_timeout`` s, or a refused one, is retried up to
 ``reset_retries`` times; then that simulator's session stops (an error is logged), and when no simulator
 is left the node saves its checkpoint and exits with code 1. Checkpoints: every ``checkpoint_every``
@@ -86,6 +94,7 @@ OUTCOME_NAMES = {
 }
 CHECKPOINT_NAME = "checkpoint.pt"
 EPISODES_CSV = "episodes.csv"
+EVAL_CSV = "eval.csv"  # the periodic evaluations, as dacsac train writes them
 EPISODE_FIELDS = ["episode", "ns", "episode_id", "steps", "outcome", "success", "reward", "distance_to_goal",
                   "complete", "updates", "update_s", "version", "transitions", "wall_s", "episode_s"]
 ACTION_MODES = ("", "continuous", "discrete")
@@ -98,6 +107,14 @@ PARAMETERS: ParameterTable = {
     "config": ("", "learner config YAML (dacsac_trainer TrainConfig); empty = config/default.yaml", {}, True),
     "episodes": (100, "episode budget: stop after this many learned episodes in total (resumed ones count)",
                  int_range(1, 10**9), True),
+    "learn_while_flying": (False, "reset the simulator as soon as its episode ends, with the newest weights "
+                           "already made, and learn that episode meanwhile (each episode still flies one "
+                           "fixed weight version; it lags one episode behind, as with two simulators). "
+                           "false: the simulator waits for the episode's updates (the paper's order)", {},
+                           True),
+    "time_budget_s": (0.0, "wall-clock budget of this process (s): no episode starts after it (0 = none); "
+                      "training also ends when the learner config's eval.stop_after_passes evaluations "
+                      "in a row pass", float_range(0.0, 10.0**9), True),
     "checkpoint_dir": ("runs/ros-train", "folder for checkpoint.pt, best.pt, the logs and plots", {}, True),
     "checkpoint_every": (25, "save a checkpoint every K learned episodes (0 = only at the end)",
                          int_range(0, 10**9), False),
@@ -208,18 +225,27 @@ class TrainerNode(Node):
 
         # The learner is created and used only on the worker thread (torch state is not shared).
         self._worker = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="learner")
-        self._jobs: deque[tuple[SimLink, FinishedEpisode]] = deque()
+        # (simulator, episode, detached): detached = learn_while_flying let its simulator fly on
+        self._jobs: deque[tuple[SimLink, FinishedEpisode, bool]] = deque()
         self._job: concurrent.futures.Future | None = None
         self._job_link: SimLink | None = None
         self._job_episode: FinishedEpisode | None = None
+        self._job_detached = False
         self.learner: Any = None
         self.version, self._payload, self.episodes_done, self.transitions, extra = \
             self._worker.submit(self._init_learner).result()
         self._eval_env: Any = None
         self.best_success = float(extra.get("best_success", -1.0))
         self.evaluations: list[dict[str, Any]] = list(extra.get("evaluations", []))
+        from dacsac_trainer.train import HeldEvaluation
+
+        self.held = HeldEvaluation(self.learner.config.eval.stop_after_passes,
+                                   int(extra.get("held_passes", 0)))
+        self.stop_reason = ""
+        self._detached = 0  # learn_while_flying: finished episodes whose simulator flies on, not yet learned
         self.budget = int(self.p["episodes"])
-        self.runlog = RunLog(self.out_dir, tensorboard=bool(self.p["tensorboard"]), csv_logs=[EPISODES_CSV])
+        self.runlog = RunLog(self.out_dir, tensorboard=bool(self.p["tensorboard"]),
+                             csv_logs=[EPISODES_CSV, EVAL_CSV])
         if self.runlog.tb_error:
             self.get_logger().warning(f"no TensorBoard logs: {self.runlog.tb_error}")
         self.runlog.start({**extra, "episode": self.episodes_done} if self.p["resume"] else None)
@@ -334,7 +360,7 @@ class TrainerNode(Node):
     @property
     def episodes_started(self) -> int:
         """Learned episodes plus those being reset, flown or learned now: what the budget has spent."""
-        return self.episodes_done + sum(lk.session.in_flight for lk in self.links)
+        return self.episodes_done + self._detached + sum(lk.session.in_flight for lk in self.links)
 
     # ----------------------------------------------------------------------------- callbacks
     def _on_depth(self, link: SimLink, msg: Image) -> None:
@@ -392,9 +418,9 @@ class TrainerNode(Node):
         if self.finished or self._job is not None or self._jobs:
             return
         states = [lk.session.state for lk in self.links]
-        if self.episodes_done >= self.budget and all(st in (IDLE, STARTING, FAILED) for st in states):
+        if self._out_of_budget() and all(st in (IDLE, STARTING, FAILED) for st in states):
             self.finished = True
-            self.get_logger().info(f"episode budget {self.budget} reached")
+            self.get_logger().info(f"{self.stop_reason}: training ends after {self.episodes_done} episodes")
         elif all(st in (IDLE, FAILED) for st in states) and FAILED in states:
             self.finished, self.exit_code = True, 1
             self.get_logger().error(f"no simulator left to train with after {self.episodes_done} of "
@@ -414,7 +440,17 @@ class TrainerNode(Node):
             self._maybe_reset(link, now)
         episode = s.poll(now)
         if episode is not None:
-            self._jobs.append((link, episode))
+            # learn_while_flying lets a simulator fly one episode ahead of the learner, never more: with
+            # an earlier episode of its own still waiting to be learned, it waits as without the option
+            detach = bool(self.p["learn_while_flying"]) and not self._has_pending(link)
+            self._jobs.append((link, episode, detach))
+            if detach:
+                self._detached += 1  # counted in episodes_started until it is learned
+                if link.pushed_version != self.version:
+                    self._push_weights(link)  # between this simulator's episodes: the newest made so far
+                s.episode_learned()  # the simulator is free: the next tick resets it
+                if self._out_of_budget(starting=True):
+                    s.stop()
 
     def _maybe_reset(self, link: SimLink, now: float) -> None:
         s = link.session
@@ -473,8 +509,12 @@ class TrainerNode(Node):
                 other.session.state = STARTING
 
     # ------------------------------------------------------------------------------ learning
+    def _has_pending(self, link: SimLink) -> bool:
+        """An episode of ``link`` is queued for or in learning."""
+        return self._job_link is link or any(lk is link for lk, _, _ in self._jobs)
+
     def _start_job(self) -> None:
-        link, ep = self._jobs.popleft()
+        link, ep, self._job_detached = self._jobs.popleft()
         self._job_link = link
         self._job = self._worker.submit(self._learn, ep, self.episodes_done + 1)
         self._job.add_done_callback(lambda _f: self._wake.trigger())  # runs on the worker thread
@@ -524,13 +564,17 @@ class TrainerNode(Node):
             self.version, self._payload = version, payload
         self.episodes_done += 1
         self.transitions += ep.length
-        link.session.episode_learned()
+        detached = self._job_detached
+        if detached:
+            self._detached -= 1
+        else:
+            link.session.episode_learned()
         if stats is not None:
             self.updates += int(stats.n_updates)
         self._record(link, ep, stats)
         if evaluation is not None:
             self._report_evaluation(evaluation)
-        if link.pushed_version != self.version:
+        if not detached and link.pushed_version != self.version:
             self._push_weights(link)  # only a newer version: policies refuse a repeated one
         if final:
             link.session.stop()
@@ -538,21 +582,50 @@ class TrainerNode(Node):
         k = int(self.p["checkpoint_every"])
         if k > 0 and self.episodes_done % k == 0 and self.episodes_done < self.budget:
             self.save_checkpoint(wait=False)
-        if self.episodes_started < self.budget:
+        if detached:
+            for other in self.links:  # a simulator that was kept back by the budget may start again
+                if other.session.state == IDLE and not self._out_of_budget(starting=True):
+                    other.session.state = STARTING
+            return
+        if not self._out_of_budget(starting=True):
             self._send_reset(link, time.monotonic())
         else:
             link.session.stop()
 
+    def _out_of_budget(self, starting: bool = False) -> bool:
+        """True (and ``stop_reason`` set) when no further episode may start: the episode budget is spent
+        (``starting``: counting the episodes in flight), ``time_budget_s`` is over, or the periodic
+        evaluation held (eval.stop_after_passes passing evaluations in a row)."""
+        spent = self.episodes_started if starting else self.episodes_done
+        limit = float(self.p["time_budget_s"])
+        if self.held.stop:
+            self.stop_reason = self.stop_reason or (
+                f"{self.held.passes} evaluations in a row passed (>= "
+                f"{self.learner.config.eval.target_success:.0%})")
+        elif spent >= self.budget:
+            self.stop_reason = self.stop_reason or f"episode budget {self.budget} reached"
+        elif limit > 0 and time.monotonic() - self.started >= limit:
+            self.stop_reason = self.stop_reason or f"time budget {limit:.0f} s reached"
+        return bool(self.stop_reason)
+
     # --------------------------------------------------------------------------- bookkeeping
     def _report_evaluation(self, ev: dict[str, Any]) -> None:
         self.evaluations.append(ev)
+        self.held.record(ev)
         print(PROGRESS_PREFIX + json.dumps({"episode": self.episodes_done, "episodes": self.budget,
                                             "eval_success_rate": ev["success_rate"],
-                                            "eval_mean_reward": ev["mean_reward"]}), flush=True)
+                                            "eval_mean_reward": ev["mean_reward"],
+                                            "eval_rounds": ev.get("rounds"), "eval_passed": ev.get("passed"),
+                                            "held_passes": self.held.passes}), flush=True)
+        cut = f", stopped after {ev['rounds']} rounds: cannot pass" if ev.get("rejected") else ""
         self.get_logger().info(
-            f"evaluation after episode {ev['episode']}: success {ev['success_rate']:.0%}, mean reward "
-            f"{ev['mean_reward']:.1f} ({ev['seconds']:.1f} s){'; new best.pt' if ev.get('best') else ''}")
+            f"evaluation after episode {ev['episode']}: success {ev['success_rate']:.0%}{cut}, mean reward "
+            f"{ev['mean_reward']:.1f} ({ev['seconds']:.1f} s){'; new best.pt' if ev.get('best') else ''}"
+            f"{'; passed (' + str(self.held.passes) + ' in a row)' if ev.get('passed') else ''}")
         self.runlog.log_evaluation(ev["episode"], ev["success_rate"], ev["mean_reward"])
+        from dacsac_trainer.train import EVAL_FIELDS
+
+        self.runlog.append_csv(EVAL_CSV, EVAL_FIELDS, {k: ev.get(k) for k in EVAL_FIELDS})
 
     def _record(self, link: SimLink, ep: FinishedEpisode, stats: Any) -> None:
         now = time.monotonic()
@@ -611,7 +684,8 @@ class TrainerNode(Node):
         failed = {lk.label: lk.session.failure for lk in self.links if lk.session.state == FAILED}
         return {"episodes": self.episodes_done, "budget": self.budget, "transitions": int(self.transitions),
                 "version": int(self.version), "counters": self.counters(), "assembler": stats,
-                "failed_simulators": failed,
+                "failed_simulators": failed, "stop_reason": self.stop_reason,
+                "evaluations": list(self.evaluations),
                 "checkpoint": str(self.checkpoint_path), "wall_s": round(time.monotonic() - self.started, 2),
                 "episode_log": list(self.episode_log)}
 
@@ -622,7 +696,8 @@ class TrainerNode(Node):
         history = self.runlog.history()
         extra = {"episode": int(self.episodes_done), "transitions": int(self.transitions),
                  "version": int(self.version), **history,
-                 "best_success": float(self.best_success), "evaluations": list(self.evaluations)}
+                 "best_success": float(self.best_success), "evaluations": list(self.evaluations),
+                 "held_passes": int(self.held.passes)}
         fut = self._worker.submit(self._save, extra, self.summary(), history)
         if wait:
             fut.result()
@@ -707,7 +782,7 @@ def main(args: list[str] | None = None) -> int:
                 node._collect_job(final=True)  # an update in progress finishes and is counted
             except Exception as exc:
                 node.get_logger().error(f"last update failed: {exc!r}")
-            why = "budget reached" if node.finished and node.exit_code == 0 else \
+            why = (node.stop_reason or "budget reached") if node.finished and node.exit_code == 0 else \
                 "no simulator left" if node.finished else "shutdown requested"
             node.get_logger().info(f"{why}: saving the final checkpoint")
             try:

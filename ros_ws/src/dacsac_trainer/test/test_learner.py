@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 import torch
+import yaml
 from dacsac_policy.policy import Policy
-from dacsac_trainer.config import BASELINES, ConfigError, TrainConfig, load_config
+from dacsac_trainer.config import BASELINES, DEFAULT_CONFIG_PATH, ConfigError, TrainConfig, load_config
 from dacsac_trainer.learner import Learner
 from dacsac_trainer.train import run_episode
 from toy_env import ToyCorridor, small_overrides
@@ -160,3 +161,80 @@ def test_discrete_table_is_the_envs_in_the_learner_the_payload_and_the_policy(sm
         env_obj = CorridorEnv(config=EnvConfig(**{**cfg.env, "action_mode": "discrete"}))
         assert Learner.from_env(env_obj, cfg, seed=0).discrete_actions == table
     assert Learner(small_config, seed=0).discrete_actions is None  # continuous
+
+
+def test_payload_says_uniform_exploration_until_warmup_steps_are_learned(small_config):
+    """The data-acquisition stage travels with the weights: policy nodes sample uniform actions until
+    the learned episodes hold ``warmup_steps`` transitions, then the actor's."""
+    cfg = small_config.with_overrides({"learning": {"warmup_steps": 30}})
+    env = ToyCorridor()
+    learner = Learner.from_env(env, cfg)
+    assert learner.in_warmup and Policy.from_weights(learner.actor_weights()[1]).random_actions
+    while learner.total_steps < 30:
+        res = run_episode(env, lambda o: learner.act(o), seed=learner.episodes)
+        learner.observe_episode(res.transitions, res.success)
+        assert learner.in_warmup == (learner.total_steps < 30)
+    assert not learner.in_warmup and not Policy.from_weights(learner.actor_weights()[1]).random_actions
+
+
+class _Scripted:
+    """An env whose episode i (by reset seed) arrives when outcomes[seed - base] is True (one step)."""
+
+    def __init__(self, outcomes: list[bool], base: int) -> None:
+        self.outcomes, self.base, self.seeds = outcomes, base, []
+
+    def reset(self, seed=None, options=None):
+        self.seeds.append(seed)
+        self.ok = self.outcomes[seed - self.base]
+        return {"depth": np.ones((1, 16, 16), np.float32), "state": np.zeros(2, np.float32)}, {}
+
+    def step(self, action):
+        outcome = "arrived" if self.ok else "collision"
+        obs = {"depth": np.ones((1, 16, 16), np.float32), "state": np.zeros(2, np.float32)}
+        return obs, 1.0 if self.ok else -1.0, True, False, {"outcome": outcome}
+
+
+def test_evaluation_stops_once_it_cannot_pass_and_held_passes_stop_training(small_config, tmp_path):
+    """eval.early_reject: 50 rounds at target 0.95 allow 2 failures; the third ends the evaluation, which
+    then cannot be best.pt. HeldEvaluation: stop_after_passes passing evaluations in a row end training."""
+    from dacsac_trainer.train import HeldEvaluation, periodic_evaluation
+
+    cfg = small_config.with_overrides({"eval": {"every_episodes": 10, "episodes": 50, "target_success": 0.95,
+                                                "early_reject": True, "stop_after_passes": 2}})
+    learner = Learner.from_env(ToyCorridor(), cfg)
+    seed = 1000
+    outcomes = [True] * 50
+    for i in (3, 7, 20):
+        outcomes[i] = False
+    env = _Scripted(outcomes, seed)
+    assert periodic_evaluation(learner, env, 9, -1.0, tmp_path, seed) is None  # not due
+    ev = periodic_evaluation(learner, env, 10, -1.0, tmp_path, seed)
+    assert ev["rejected"] and ev["rounds"] == 21 and not ev["passed"] and not ev.get("best")
+    assert ev["success_rate"] == pytest.approx(18 / 21) and not (tmp_path / "best.pt").exists()
+    outcomes[20] = True  # two failures in 50: passes (0.96), complete, best.pt
+    ev2 = periodic_evaluation(learner, _Scripted(outcomes, seed), 20, -1.0, tmp_path, seed)
+    assert ev2["rounds"] == 50 and ev2["passed"] and ev2["best"] and (tmp_path / "best.pt").is_file()
+    full = periodic_evaluation(learner.__class__.from_env(ToyCorridor(), cfg.with_overrides(
+        {"eval": {"early_reject": False}})), _Scripted([False] * 50, seed), 10, -1.0, tmp_path / "x", seed)
+    assert full["rounds"] == 50 and full["success_rate"] == 0.0 and not full["rejected"]
+
+    held = HeldEvaluation(2)
+    for result, passes, stop in ((ev2, 1, False), (ev, 0, False), (ev2, 1, False), (ev2, 2, True)):
+        held.record(result)
+        assert (held.passes, held.stop) == (passes, stop)
+    assert not HeldEvaluation(0, passes=5).stop  # 0 = never stop early
+
+
+def test_config_extends_another_file(tmp_path):
+    base = tmp_path / "base.yaml"
+    base.write_text(yaml.safe_dump({"sac": {"batch_size": 64}, "eval": {"episodes": 30}}))
+    child = tmp_path / "child.yaml"
+    child.write_text("extends: base.yaml\neval:\n  every_episodes: 5\n")
+    cfg = TrainConfig.from_yaml(child)
+    assert (cfg.sac.batch_size, cfg.eval.episodes, cfg.eval.every_episodes) == (64, 30, 5)
+    loop = tmp_path / "loop.yaml"
+    loop.write_text("extends: loop.yaml\n")
+    with pytest.raises(ConfigError, match="extend itself"):
+        TrainConfig.from_yaml(loop)
+    shipped = TrainConfig.from_yaml(DEFAULT_CONFIG_PATH.parent / "make_train_learner.yaml")
+    assert shipped.eval.stop_after_passes == 1 and shipped.sac == load_config().sac

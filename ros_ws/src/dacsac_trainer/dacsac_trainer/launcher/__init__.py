@@ -45,9 +45,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--domain-id", dest="domain_id", type=int, help="ROS_DOMAIN_ID for the children")
     parser.add_argument("--max-wall-s", dest="max_wall_s", type=float,
                         help="stop (checkpoint saved) after this many seconds")
+    parser.add_argument("--time-budget", dest="time_budget_s", type=float,
+                        help="training time (s): the trainer starts no episode after it and the run ends "
+                             "normally, with its report (0 = none); it also ends once the learner "
+                             "config's eval.stop_after_passes evaluations in a row pass")
     parser.add_argument("--record", metavar="BAG", help="record the run into this rosbag2 (MCAP) bag folder "
                         "(bag_recorder next to the nodes; docs/offline.md)")
     parser.add_argument("--no-report", action="store_true", help="skip the final evaluation")
+    parser.add_argument("--eval-final", dest="eval_final", action="store_true", default=None,
+                        help="evaluate the final checkpoint as well as best.pt (default: best.pt only, "
+                             "when the run kept one)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("-v", "--verbose", action="store_true", help="echo every node's output")
 

@@ -96,12 +96,14 @@ class StackOptions:
     action_mode: str = ""  # continuous | discrete (SAC-Discrete over ROS); "" = the learner config's
     eval_rounds: int = 50
     eval_world: str = "env1"
+    eval_final: bool = False  # also evaluate the final checkpoint when a best.pt exists
     resume: bool = False
     discovery: str | None = None
     domain_id: int | None = None
     trainer_stop_grace_s: float = 60.0
     startup_timeout_s: float = 120.0
-    max_wall_s: float = 0.0  # 0 = no limit
+    max_wall_s: float = 0.0  # 0 = no limit (a hard stop of the whole stack)
+    time_budget_s: float = 0.0  # trainer_node time_budget_s: no episode starts after it (0 = none)
     echo: bool = False
     progress: bool = True
     report: bool = True
@@ -151,7 +153,7 @@ def options_from_args(args: argparse.Namespace) -> StackOptions:
                 raise ValueError(f"{config_path}: unknown {STACK_KEY} parameter {key!r}")
         opts.train_config = resolve_config_path(opts.train_config, config_path)
     for key in ("world", "episodes", "num_sims", "seed", "eval_rounds", "discovery", "domain_id",
-                "max_wall_s", "action_mode"):
+                "max_wall_s", "time_budget_s", "action_mode", "eval_final"):
         value = getattr(args, key, None)
         if value is not None:
             setattr(opts, key, value)
@@ -211,6 +213,7 @@ def build_specs(opts: StackOptions) -> list[ProcessSpec]:
         "resume": bool(opts.resume),
         "seed": int(opts.seed),
         "world": opts.world,
+        "time_budget_s": float(opts.time_budget_s),
         **opts.trainer_parameters,
     }
     if opts.train_config:

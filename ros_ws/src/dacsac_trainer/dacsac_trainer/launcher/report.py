@@ -32,7 +32,10 @@ def write_report(opts: StackOptions, result: StackResult) -> dict[str, Any]:
     best = out / "best.pt"
     report["best_checkpoint"] = str(best) if best.is_file() else None
     if checkpoint is not None and opts.report and opts.eval_rounds > 0:
-        for key, path in (("evaluation", checkpoint), ("evaluation_best", best if best.is_file() else None)):
+        # The run's result is best.pt when the periodic evaluation kept one (make train's drone); the final
+        # checkpoint is flown too only when there is no best.pt or opts.eval_final asks for it.
+        final = checkpoint if (opts.eval_final or not best.is_file()) else None
+        for key, path in (("evaluation", final), ("evaluation_best", best if best.is_file() else None)):
             if path is None:
                 continue
             if key == "evaluation_best" and isinstance(report.get("evaluation"), dict) \
