@@ -52,6 +52,7 @@ def run(
     threads: int = 1,
     act_threads: int = 1,
     image: int = 64,
+    profile: int = 0,
 ) -> dict[str, Any]:
     cfg = load_config(config_path, baseline)
     torch.set_num_threads(threads)
@@ -69,6 +70,7 @@ def run(
     for _ in range(updates):
         learner.agent.update(learner.pool.sample(batch_size, learner.rng))
     dt = time.perf_counter() - t0
+    top_ops = profile_updates(learner, batch_size, profile) if profile > 0 else None
     torch.set_num_threads(act_threads)
     _, payload = learner.actor_weights()
     policy = Policy.from_weights(payload)
@@ -101,7 +103,21 @@ def run(
         "cpu_count": os.cpu_count(),
         "machine": platform.processor() or platform.machine(),
         "torch": torch.__version__,
+        **({"profile_top_ops": top_ops} if top_ops is not None else {}),
     }
+
+
+def profile_updates(learner: Learner, batch_size: int, updates: int, top: int = 12) -> list[dict[str, Any]]:
+    """torch.profiler over ``updates`` more updates: the operators with the most self CPU time, per
+    update (ms and calls), to show where an update's time goes."""
+    from torch.profiler import ProfilerActivity, profile
+
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        for _ in range(updates):
+            learner.agent.update(learner.pool.sample(batch_size, learner.rng))
+    rows = sorted(prof.key_averages(), key=lambda e: e.self_cpu_time_total, reverse=True)[:top]
+    return [{"op": e.key, "self_ms_per_update": round(e.self_cpu_time_total / 1e3 / updates, 3),
+             "calls_per_update": round(e.count / updates, 1)} for e in rows]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -118,12 +134,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--image", type=int, default=64, help="side of the synthetic depth image in px (default 64)"
     )
+    parser.add_argument("--profile", type=int, default=0, metavar="N",
+                        help="also profile N more updates (torch.profiler): the top operators by self CPU "
+                             "time per update (default 0 = off)")
     parser.add_argument("--json", type=Path, help="also write the result here")
 
 
 def main(args: argparse.Namespace) -> int:
     result = run(
-        args.config, args.baseline, args.updates, args.acts, args.threads, args.act_threads, args.image
+        args.config, args.baseline, args.updates, args.acts, args.threads, args.act_threads, args.image,
+        args.profile,
     )
     text = json.dumps(result, indent=2)
     print(text)

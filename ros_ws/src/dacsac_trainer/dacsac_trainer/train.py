@@ -91,16 +91,31 @@ def evaluate_learner(
     seed: int,
     options: dict[str, Any] | None = None,
     max_failures: int | None = None,
+    exported: bool = False,
 ) -> dict[str, Any]:
     """Deterministic success rate and mean reward over ``episodes`` seeded rounds (round i: seed + i).
 
     ``max_failures``: stop once more rounds than this have failed (the result can no longer pass);
-    the rates then cover the rounds flown, ``rounds`` < ``episodes`` and ``rejected`` is True."""
+    the rates then cover the rounds flown, ``rounds`` < ``episodes`` and ``rejected`` is True.
+    ``exported``: fly the actor as it is exported (``dacsac_policy.Policy`` from ``actor_weights()``,
+    what policy_node, ``dacsac eval`` and a drone run) instead of the learner's own modules. The two
+    agree to ~1e-6 per action, but a long flight amplifies that: on one checkpoint they differed in 5
+    of 50 seeded rounds, so an evaluation that picks best.pt must fly what is shipped."""
     results: list[EpisodeResult] = []
     failures = 0
+    if exported:
+        from dacsac_policy.policy import Policy
+
+        policy = Policy.from_weights(learner.actor_weights()[1])
+
+        def act(o: Any) -> Any:
+            depth, state = (o["depth"], o.get("state")) if isinstance(o, dict) else (o, None)
+            return policy.act(depth, state, deterministic=True)
+    else:
+        def act(o: Any) -> Any:
+            return learner.act(o, deterministic=True)
     for i in range(episodes):
-        r = run_episode(env, lambda o: learner.act(o, deterministic=True), seed + i, options,
-                        keep_transitions=False)
+        r = run_episode(env, act, seed + i, options, keep_transitions=False)
         results.append(r)
         failures += not r.success
         if max_failures is not None and failures > max_failures:
@@ -124,26 +139,34 @@ def periodic_evaluation(
 ) -> dict[str, Any] | None:
     """The evaluation config ``eval`` asks for after episode ``number``, else None.
 
-    Every ``eval.every_episodes`` episodes: ``eval.episodes`` deterministic rounds from ``seed`` (cut
-    short once they cannot pass with ``eval.early_reject``); with ``eval.keep_best`` a complete
-    evaluation whose success rate is above ``best_success`` saves the actor as ``out_dir/best.pt``
-    (``"best": True`` in the result). Returns success_rate, mean_reward, rounds, rejected, passed
-    (success_rate >= eval.target_success over all rounds), episode and seconds."""
+    Every ``eval.every_episodes`` episodes: ``eval.episodes`` deterministic rounds from ``seed`` with
+    the exported actor (cut short once they cannot pass with ``eval.early_reject``). Its ``score`` is
+    the success rate, minus 1 for an evaluation cut short, so a complete evaluation always ranks above
+    one cut short and those rank among themselves until a complete one exists; with ``eval.keep_best``
+    a score above ``best_success`` (the best score so far) saves the actor as ``out_dir/best.pt``
+    (``"best": True``). Returns success_rate, mean_reward, rounds, rejected, passed (success_rate >=
+    eval.target_success over all rounds), score, episode and seconds."""
     e = learner.config.eval
     if not (e.every_episodes and e.episodes and number % e.every_episodes == 0):
         return None
     t0 = time.perf_counter()
     max_failures = math.floor((1.0 - e.target_success) * e.episodes + 1e-9) if e.early_reject else None
     ev: dict[str, Any] = evaluate_learner(learner, env, e.episodes, seed=seed, options=options,
-                                          max_failures=max_failures)
+                                          max_failures=max_failures, exported=True)
     ev["episode"] = number
     ev["passed"] = bool(not ev["rejected"] and ev["success_rate"] >= e.target_success)
-    if e.keep_best and not ev["rejected"] and ev["success_rate"] > best_success:
+    ev["score"] = float(ev["success_rate"]) - (1.0 if ev["rejected"] else 0.0)
+    if e.keep_best and ev["score"] > best_success:
         save_checkpoint(learner, Path(out_dir) / "best.pt", include_buffers=False,
                         extra={"episode": number, **ev})
         ev["best"] = True
     ev["seconds"] = round(time.perf_counter() - t0, 2)
     return ev
+
+
+def best_rate(score: float) -> float:
+    """The success rate behind a best-evaluation score (``periodic_evaluation``); -1 = none yet."""
+    return score + 1.0 if -1.0 < score < 0.0 else score
 
 
 class HeldEvaluation:
@@ -285,7 +308,7 @@ def main(args: argparse.Namespace) -> int:
         if ev is not None:
             log.log_evaluation(0, ev["success_rate"], ev["mean_reward"])
             log.append_csv("eval.csv", EVAL_FIELDS, ev)
-            best = ev["success_rate"] if ev.get("best") else best
+            best = ev["score"] if ev.get("best") else best
     from tqdm import tqdm
 
     held = HeldEvaluation(cfg.eval.stop_after_passes)
@@ -310,7 +333,7 @@ def main(args: argparse.Namespace) -> int:
             log.append_csv("eval.csv", EVAL_FIELDS, ev)
             held.record(ev)
             if ev.get("best"):
-                best = ev["success_rate"]
+                best = ev["score"]
         done = held.stop or ep + 1 == args.episodes
         if (ep + 1) % max(1, args.checkpoint_every) == 0 or done:
             state = {"episode": ep + 1, "best_success": best, **log.history()}
@@ -323,7 +346,7 @@ def main(args: argparse.Namespace) -> int:
             break
     log.close()
     log.plot(f"{cfg.algo} on {args.world}")
-    summary = log.write_summary(best_eval_success=best, total_updates=learner.total_updates,
+    summary = log.write_summary(best_eval_success=best_rate(best), total_updates=learner.total_updates,
                                 total_steps=learner.total_steps, version=learner.version,
                                 wall_s=time.perf_counter() - t_run)
     print(json.dumps(summary, indent=2))

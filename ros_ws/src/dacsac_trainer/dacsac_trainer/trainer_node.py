@@ -69,13 +69,14 @@ from dacsac_interfaces.srv import Reset
 from dacsac_policy.weights import WEIGHTS_FORMAT
 from dacsac_ros.params import ParameterTable, declare_parameters, float_range, int_range, set_parameters
 from dacsac_ros.qos import latched_qos, reliable_qos
+from dacsac_ros.spin import make_executor
 from dacsac_ros.stamps import stamp_to_ns, yaw_from_quaternion
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image
@@ -266,9 +267,9 @@ class TrainerNode(Node):
             self.links.append(self._make_link(session))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
-        # Episode ends, finished updates and reset answers wake the loop at once (the timer is a fallback
-        # for time-outs): every wait at an episode boundary is simulator time lost.
-        self._wake = self.create_guard_condition(self._tick)
+        # Episode ends, finished updates and reset answers wake the loop at once through the executor's
+        # create_task (thread-safe, and unlike a guard condition served by EventsExecutor too); the timer
+        # is a fallback for time-outs: every wait at an episode boundary is simulator time lost.
         self.create_timer(0.05, self._tick)
         self.get_logger().info(
             f"trainer_node ready: {len(self.links)} simulator(s) {[lk.label for lk in self.links]}, "
@@ -406,6 +407,12 @@ class TrainerNode(Node):
                             link.policy_version = None
 
     # ----------------------------------------------------------------------------- main loop
+    def _request_tick(self) -> None:
+        """Run ``_tick`` on the executor's thread as soon as it is free (callable from any thread)."""
+        executor = self.executor
+        if executor is not None and not self.stopping:
+            executor.create_task(self._tick)
+
     def _tick(self) -> None:
         if self.stopping:
             return
@@ -483,7 +490,7 @@ class TrainerNode(Node):
         req = Reset.Request()
         req.world, req.obstacle_order, req.seed = request.world, request.obstacle_order, request.seed
         link.reset_future = link.reset_client.call_async(req)
-        link.reset_future.add_done_callback(lambda _f: self._wake.trigger())
+        link.reset_future.add_done_callback(lambda _f: self._request_tick())
 
     def _reset_answered(self, link: SimLink, fut: Any, now: float) -> None:
         link.reset_future = None
@@ -517,7 +524,7 @@ class TrainerNode(Node):
         link, ep, self._job_detached = self._jobs.popleft()
         self._job_link = link
         self._job = self._worker.submit(self._learn, ep, self.episodes_done + 1)
-        self._job.add_done_callback(lambda _f: self._wake.trigger())  # runs on the worker thread
+        self._job.add_done_callback(lambda _f: self._request_tick())  # runs on the worker thread
         self._job_episode = ep
 
     def _learn(self, ep: FinishedEpisode, number: int) -> tuple[Any, int, bytes | None, dict | None]:
@@ -546,7 +553,7 @@ class TrainerNode(Node):
         ev = periodic_evaluation(self.learner, self._eval_env, number, self.best_success, self.out_dir,
                                  seed=10_000_000 + number * 1000)
         if ev is not None and ev.get("best"):
-            self.best_success = float(ev["success_rate"])
+            self.best_success = float(ev["score"])
         return ev
 
     def _collect_job(self, final: bool = False) -> None:
@@ -709,7 +716,9 @@ class TrainerNode(Node):
         save_checkpoint(self.learner, self.checkpoint_path, include_buffers=bool(self.p["save_buffers"]),
                         extra=extra)
         self.runlog.write_json("trainer_summary.json", summary)
-        self.runlog.write_summary(best_eval_success=extra["best_success"],
+        from dacsac_trainer.train import best_rate
+
+        self.runlog.write_summary(best_eval_success=best_rate(extra["best_success"]),
                                   total_updates=self.learner.total_updates,
                                   total_steps=self.learner.total_steps, version=self.learner.version,
                                   wall_s=summary["wall_s"], history=history)
@@ -758,7 +767,7 @@ def main(args: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _on_signal)
     node = None
     code = 0
-    executor = SingleThreadedExecutor()
+    executor = make_executor()  # EventsExecutor unless DACSAC_EXECUTOR=single (dacsac_ros.spin)
     try:
         node = TrainerNode()
         executor.add_node(node)

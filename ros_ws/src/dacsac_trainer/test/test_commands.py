@@ -106,3 +106,12 @@ def test_bench_learner_reports_numbers(tmp_path, small_yaml):
     result = bench_learner.run(str(small_yaml), updates=3, acts=20, threads=1, image=32)
     assert result["updates_per_s"] > 0 and result["inference_ms_p99"] >= result["inference_ms_p50"] > 0
     assert result["batch_size"] == 32
+    assert "profile_top_ops" not in result
+
+
+def test_bench_learner_profile_names_the_convolutions(small_yaml):
+    result = bench_learner.run(str(small_yaml), updates=2, acts=5, threads=1, image=32, profile=2)
+    ops = result["profile_top_ops"]
+    assert 0 < len(ops) <= 12 and all(o["self_ms_per_update"] >= 0 for o in ops)
+    assert ops == sorted(ops, key=lambda o: o["self_ms_per_update"], reverse=True)
+    assert any("convolution" in o["op"] for o in ops)  # the conv trunk is in every update

@@ -209,11 +209,15 @@ def test_evaluation_stops_once_it_cannot_pass_and_held_passes_stop_training(smal
     env = _Scripted(outcomes, seed)
     assert periodic_evaluation(learner, env, 9, -1.0, tmp_path, seed) is None  # not due
     ev = periodic_evaluation(learner, env, 10, -1.0, tmp_path, seed)
-    assert ev["rejected"] and ev["rounds"] == 21 and not ev["passed"] and not ev.get("best")
-    assert ev["success_rate"] == pytest.approx(18 / 21) and not (tmp_path / "best.pt").exists()
-    outcomes[20] = True  # two failures in 50: passes (0.96), complete, best.pt
-    ev2 = periodic_evaluation(learner, _Scripted(outcomes, seed), 20, -1.0, tmp_path, seed)
-    assert ev2["rounds"] == 50 and ev2["passed"] and ev2["best"] and (tmp_path / "best.pt").is_file()
+    assert ev["rejected"] and ev["rounds"] == 21 and not ev["passed"]
+    assert ev["success_rate"] == pytest.approx(18 / 21) and ev["score"] == pytest.approx(18 / 21 - 1)
+    assert ev["best"] and (tmp_path / "best.pt").is_file()  # cut short, but the best there is so far
+    outcomes[20] = True  # two failures in 50: passes (0.96), complete: ranks above any cut-short one
+    ev2 = periodic_evaluation(learner, _Scripted(outcomes, seed), 20, ev["score"], tmp_path, seed)
+    assert ev2["rounds"] == 50 and ev2["passed"] and ev2["best"] and ev2["score"] == pytest.approx(0.96)
+    outcomes[0] = outcomes[1] = outcomes[2] = False  # cut short at round 3: never above a complete one
+    ev3 = periodic_evaluation(learner, _Scripted(outcomes, seed), 30, ev2["score"], tmp_path, seed)
+    assert ev3["rejected"] and not ev3.get("best")
     full = periodic_evaluation(learner.__class__.from_env(ToyCorridor(), cfg.with_overrides(
         {"eval": {"early_reject": False}})), _Scripted([False] * 50, seed), 10, -1.0, tmp_path / "x", seed)
     assert full["rounds"] == 50 and full["success_rate"] == 0.0 and not full["rejected"]
