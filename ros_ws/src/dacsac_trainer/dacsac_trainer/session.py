@@ -55,7 +55,7 @@ STARTING, RESETTING, RUNNING, LEARNING, IDLE, FAILED = (
     "starting", "resetting", "running", "learning", "idle", "failed")
 IN_FLIGHT = (RESETTING, RUNNING, LEARNING)  # states that hold an episode of the budget
 COUNTERS = ("bad_images", "bad_commands", "bad_odom", "bad_goals", "rejected_step_info", "foreign_episodes",
-            "flushed_episodes", "reset_failures")
+            "flushed_episodes", "reset_failures", "lost_episodes")
 
 
 @dataclass
@@ -221,6 +221,17 @@ class SimSession:
             reason = self.assembler.stats.last_reject
             if "old episode" in reason or "reported twice" in reason or "second step_info" in reason:
                 return False  # the simulator republishes a waiting observation: expected, not an error
+            if (record.done and self.state == RUNNING and record.episode_id in self.owned
+                    and self.assembler.current_episode_id != record.episode_id):
+                # The simulator ended an episode this session started but could not assemble (its
+                # first step never arrived): it now waits for a reset that would never come. Give the
+                # episode up and ask for a new one instead of waiting forever.
+                self.owned.discard(record.episode_id)
+                self.counters["lost_episodes"] += 1
+                self.state = STARTING
+                self.warn("lost", f"[{self.label}] episode {record.episode_id} ended but its first step "
+                          f"never arrived ({reason}); dropped, resetting again")
+                return False
             return self._reject("rejected_step_info", "step_info", f"ignored step_info: {reason}")
         if record.done:
             self.end_seen = now

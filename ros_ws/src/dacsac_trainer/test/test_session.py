@@ -108,6 +108,26 @@ def test_only_episodes_the_session_started_are_handed_out() -> None:
     assert s.poll(now=0.4).episode_id == 1
 
 
+def test_an_episode_whose_first_step_was_lost_is_given_up_and_reset_again() -> None:
+    """A reset episode whose step 0 never arrived cannot be assembled; when the simulator reports its
+    end (and then waits for a reset), the session drops it and wants a new reset: no deadlock."""
+    s, warnings, _ = _session()
+    s.set_goal(10.0, 0.0)
+    s.begin_reset(now=0.0)
+    s.reset_accepted(4, now=0.1)
+    for k in range(1, 4):  # steps 1..3 of episode 4; step 0 was lost
+        last = k == 3
+        s.add_step_info(T0 + k * DT, StepRecord(4, k, reward=1.0, terminated=last,
+                                                outcome="collision" if last else "running"), now=0.2)
+    assert s.state == STARTING and s.counters["lost_episodes"] == 1 and 4 not in s.owned
+    assert any("first step never arrived" in text for _, text in warnings)
+    assert s.poll(now=0.3) is None
+    s.begin_reset(now=0.4)
+    s.reset_accepted(5, now=0.5)
+    _fly(s, 5, 2, t0=20 * T0)
+    assert s.poll(now=0.6).episode_id == 5
+
+
 def test_an_episode_that_ends_before_the_reset_answer_is_held_then_learned() -> None:
     s, _, _ = _session()
     s.set_goal(10.0, 0.0)

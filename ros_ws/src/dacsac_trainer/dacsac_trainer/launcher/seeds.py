@@ -15,6 +15,7 @@ import argparse
 import csv
 import json
 import os
+import signal
 import statistics
 import subprocess
 import sys
@@ -46,7 +47,13 @@ def run_seed(seed: int, out: Path, config: str, extra: list[str]) -> dict[str, A
     print(f"ros-train-seeds: seed {seed}: {' '.join(cmd[2:])}", file=sys.stderr, flush=True)
     t0 = time.monotonic()
     with (run_dir / "ros-train.log").open("w") as log:
-        code = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT, env=os.environ.copy())
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=os.environ.copy())
+        try:
+            code = proc.wait()
+        except KeyboardInterrupt:  # Ctrl-C / SIGTERM: this seed's run checkpoints and stops, then we stop
+            proc.send_signal(signal.SIGINT)
+            proc.wait()
+            raise
     wall = time.monotonic() - t0
     meta = {"seed": seed, "returncode": code, "process_wall_s": round(wall, 1)}
     (run_dir / "seed_run.json").write_text(json.dumps(meta, indent=2) + "\n")
@@ -185,9 +192,23 @@ def main(args: argparse.Namespace) -> int:
         return 2
     extra = [a for a in (args.ros_train_args or []) if a != "--"]
     args.out.mkdir(parents=True, exist_ok=True)
+    interrupted = False
     if not args.summarize:
-        for seed in seeds:
-            run_seed(seed, args.out, args.config, extra)
+        previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+        try:
+            for seed in seeds:
+                run_seed(seed, args.out, args.config, extra)
+        except KeyboardInterrupt:
+            interrupted = True
+            print("ros-train-seeds: interrupted; no further seed is started", file=sys.stderr)
+        finally:
+            signal.signal(signal.SIGTERM, previous)
     agg = summarize(args.out, seeds, args.target, args.max_minutes)
     print(to_markdown(agg))
+    if interrupted:
+        return 130
     return 0 if agg["all_ok"] else 1
+
+
+def _raise_interrupt(_signum: int, _frame: Any) -> None:
+    raise KeyboardInterrupt
