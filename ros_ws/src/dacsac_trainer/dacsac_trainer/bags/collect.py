@@ -86,6 +86,7 @@ def recorder_spec(
     )
 
 
+WRITER_SETTLE_S = 1.0  # s after the recorder's last match before the first reset (see main)
 # Topics (per namespace) whose publishers the recorder must have matched before anything is driven.
 RECORDED_BEFORE_START = ("depth/image", "odom", "step_info", "goal", "cmd_vel")
 
@@ -406,6 +407,12 @@ def main(args: argparse.Namespace) -> int:
         while missing := col.unrecorded(matched["publishers"]):
             if time.monotonic() > deadline or stop["sig"] or recorder.poll() is not None:
                 raise RuntimeError("the recorder did not match the publishers of " + ", ".join(missing))
+            executor.spin_once(timeout_sec=0.05)
+        # The matched event is the recorder's (reader) side; each simulator's writer matches the same
+        # discovery exchange a little later and sends to the recorder only from then on (a bag once
+        # missed the first 4 steps, about 40 ms). Give the writers that moment before driving.
+        settle = time.monotonic() + WRITER_SETTLE_S
+        while time.monotonic() < settle:
             executor.spin_once(timeout_sec=0.05)
         for d in col.sims.values():
             col.start_next(d)
