@@ -52,7 +52,7 @@ augment:
 eval:
   every_episodes: 50          # deterministic evaluation during training; 0 = off
   episodes: 50                # rounds per evaluation: best.pt is chosen on them
-  keep_best: true             # best.pt = best complete evaluation [trial, paper IV.I "best model"]
+  keep_best: true             # best.pt = best evaluation, complete above cut short [trial, paper IV.I]
   target_success: 0.95        # an evaluation at or above it passes
   stop_after_passes: 0        # end training after this many passing evaluations in a row (0 = never)
   early_reject: false         # cut an evaluation short once it cannot pass (make_train_learner.yaml: true)

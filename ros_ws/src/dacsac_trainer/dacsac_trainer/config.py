@@ -117,7 +117,8 @@ class EvalConfig:
     many passing evaluations in a row (a held result, not one lucky evaluation; 0 = never stop early).
     early_reject: stop an evaluation as soon as its failures exceed (1 - target_success) x episodes, so
     it can no longer pass (a poor policy costs a few rounds, not all of them); its success_rate then
-    covers the rounds flown (``rounds`` and ``rejected`` say so). best.pt needs a complete evaluation."""
+    covers the rounds flown (``rounds`` and ``rejected`` say so), and for best.pt it ranks below every
+    complete evaluation."""
 
     every_episodes: int = 50
     episodes: int = 50

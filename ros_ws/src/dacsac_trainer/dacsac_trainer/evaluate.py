@@ -25,7 +25,7 @@ from uav_sim.depth import DepthNoise
 
 from dacsac_trainer.checkpoint import read_checkpoint
 from dacsac_trainer.config import TrainConfig
-from dacsac_trainer.train import make_env, run_episode
+from dacsac_trainer.train import make_env, observation_actor, run_episode
 
 OUTCOMES = ("arrived", "collision", "max_steps", "height_overrun")
 PAPER_SUITE: list[tuple[str, str, str | None]] = [  # (table, world, order)
@@ -41,12 +41,7 @@ PAPER_SUITE: list[tuple[str, str, str | None]] = [  # (table, world, order)
 
 def fly(policy: Policy, env: Any, rounds: int, seed: int) -> dict[str, Any]:
     """``rounds`` deterministic episodes, seeds seed .. seed + rounds - 1."""
-
-    def act(obs: Any) -> Any:
-        if isinstance(obs, dict):
-            return policy.act(obs["depth"], obs.get("state"), deterministic=True)
-        return policy.act(obs, None, deterministic=True)
-
+    act = observation_actor(policy)
     results = [run_episode(env, act, seed=seed + i, keep_transitions=False) for i in range(rounds)]
     counts = Counter(r.outcome for r in results)
     return {

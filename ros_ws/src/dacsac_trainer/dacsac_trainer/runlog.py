@@ -7,6 +7,7 @@ In the run folder:
   ``update/<loss>`` per episode and ``eval/success_rate``, ``eval/mean_reward`` per evaluation;
 - ``summary.json``: episodes, success rate and mean reward of the last 50, best evaluation, counters;
 - ``reward_curve.png``: per-episode reward and its moving average (:func:`plot_rewards`);
+- ``eval.csv``: the periodic evaluations, columns :data:`EVAL_FIELDS` (:meth:`RunLog.record_evaluation`);
 - ``config.json`` and any other JSON or CSV file the caller names (``write_json``, ``append_csv``).
 
 A fresh run deletes the CSV logs an earlier run left in the folder; a resumed run keeps their rows up to
@@ -30,6 +31,8 @@ CSV_FIELDS = [
     "alpha", "critic_loss", "q_mean", "update_s", "wall_s",
 ]  # fmt: skip
 PROGRESS_CSV = "progress.csv"
+EVAL_CSV = "eval.csv"  # one row per periodic evaluation (train.periodic_evaluation's result)
+EVAL_FIELDS = ["episode", "success_rate", "mean_reward", "rounds", "rejected", "passed", "seconds"]
 SUMMARY_WINDOW = 50  # episodes in summary.json's "last 50" figures and the success_rate_50 scalar
 
 
@@ -153,6 +156,12 @@ class RunLog:
         if self.tb is not None:
             self.tb.add_scalar("eval/success_rate", success_rate, episode)
             self.tb.add_scalar("eval/mean_reward", mean_reward, episode)
+
+    def record_evaluation(self, ev: Mapping[str, Any]) -> None:
+        """A periodic evaluation's result: TensorBoard scalars and a row of eval.csv (name it in
+        ``csv_logs`` so that a fresh run starts the file anew)."""
+        self.log_evaluation(int(ev["episode"]), float(ev["success_rate"]), float(ev["mean_reward"]))
+        self.append_csv(EVAL_CSV, EVAL_FIELDS, ev)
 
     def success_rate(self, window: int) -> float:
         """Share of arrivals among the last ``window`` episodes (0 before the first)."""

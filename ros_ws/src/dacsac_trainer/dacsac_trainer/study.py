@@ -85,8 +85,9 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
     if job["config"]:
         train += ["--config", job["config"]]
     t0 = time.monotonic()
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}  # one thread per run: --jobs runs share the cores
     with (d / "train.log").open("w") as log:
-        code = subprocess.call(train, stdout=log, stderr=subprocess.STDOUT)
+        code = subprocess.call(train, stdout=log, stderr=subprocess.STDOUT, env=env)
     train_s = time.monotonic() - t0
     if code != 0 or not (d / "last.pt").is_file():
         return {**job, "error": f"train exited {code}", "train_s": train_s}
@@ -95,7 +96,7 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
     if job["order"]:
         evaluate += ["--order", job["order"]]
     with (d / "eval.log").open("w") as log:
-        code = subprocess.call(evaluate, stdout=log, stderr=subprocess.STDOUT)
+        code = subprocess.call(evaluate, stdout=log, stderr=subprocess.STDOUT, env=env)
     (d / "study_run.json").write_text(json.dumps({"train_s": round(train_s, 1), "eval_exit": code}) + "\n")
     return {**job, "train_s": train_s, "eval_exit": code}
 
@@ -214,8 +215,6 @@ def main(args: argparse.Namespace) -> int:
         jobs = [{"dir": run_dir(args.out, w, o, arm, s), "world": w, "order": o, "arm": arm, "seed": s,
                  "episodes": args.episodes, "rounds": args.eval_rounds, "config": args.config}
                 for w, o in worlds for s in range(args.seeds) for arm in arms]
-        env = {"OMP_NUM_THREADS": "1"}
-        os.environ.update(env)
         with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
             for res in pool.map(run_one, jobs):
                 state = "kept" if res.get("skipped") else res.get("error") or f"{res.get('train_s', 0):.0f} s"

@@ -28,18 +28,18 @@ from typing import Any
 
 import numpy as np
 import torch
+from dacsac_policy.policy import Policy
 
 from dacsac_trainer.checkpoint import load_learner, save_checkpoint
 from dacsac_trainer.config import BASELINES, ConfigError, TrainConfig, load_config
 from dacsac_trainer.learner import Learner
-from dacsac_trainer.runlog import CSV_FIELDS, RunLog, plot_rewards, smooth
+from dacsac_trainer.runlog import CSV_FIELDS, EVAL_CSV, EVAL_FIELDS, RunLog, plot_rewards, smooth
 from dacsac_trainer.transition import Transition
 
-__all__ = ["CSV_FIELDS", "EpisodeResult", "HeldEvaluation", "WorldCycle",
-           "evaluate_learner", "main", "make_env",
+__all__ = ["CSV_FIELDS", "EVAL_FIELDS", "EpisodeResult", "HeldEvaluation", "WorldCycle",
+           "evaluate_learner", "main", "make_env", "observation_actor",
            "periodic_evaluation", "plot_rewards", "resume_config", "run_episode", "smooth"]
 
-EVAL_FIELDS = ["episode", "success_rate", "mean_reward", "rounds", "rejected", "passed", "seconds"]
 RESUME_SECTIONS = ("eval", "offline")  # what a --config changes in a resumed checkpoint's config
 
 @dataclass
@@ -84,6 +84,18 @@ def run_episode(
     return EpisodeResult(transitions, outcome, total, traj)
 
 
+def observation_actor(policy: Any) -> Callable[[Any], Any]:
+    """``obs -> action`` for ``run_episode`` from anything with ``dacsac_policy.Policy.act``'s signature:
+    deterministic actions on an env observation (``{"depth", "state"}`` or a bare depth array)."""
+
+    def act(obs: Any) -> Any:
+        if isinstance(obs, dict):
+            return policy.act(obs["depth"], obs.get("state"), deterministic=True)
+        return policy.act(obs, None, deterministic=True)
+
+    return act
+
+
 def evaluate_learner(
     learner: Learner,
     env: Any,
@@ -103,17 +115,8 @@ def evaluate_learner(
     of 50 seeded rounds, so an evaluation that picks best.pt must fly what is shipped."""
     results: list[EpisodeResult] = []
     failures = 0
-    if exported:
-        from dacsac_policy.policy import Policy
-
-        policy = Policy.from_weights(learner.actor_weights()[1])
-
-        def act(o: Any) -> Any:
-            depth, state = (o["depth"], o.get("state")) if isinstance(o, dict) else (o, None)
-            return policy.act(depth, state, deterministic=True)
-    else:
-        def act(o: Any) -> Any:
-            return learner.act(o, deterministic=True)
+    act: Callable[[Any], Any] = (observation_actor(Policy.from_weights(learner.actor_weights()[1]))
+                                 if exported else (lambda o: learner.act(o, deterministic=True)))
     for i in range(episodes):
         r = run_episode(env, act, seed + i, options, keep_transitions=False)
         results.append(r)
@@ -295,7 +298,7 @@ def main(args: argparse.Namespace) -> int:
     env = make_env(cfg, world0, order0, cfg.seed)
     if not args.resume:
         learner = Learner.from_env(env, cfg)
-    log = RunLog(out, tensorboard=not args.no_tensorboard, csv_logs=["eval.csv"])
+    log = RunLog(out, tensorboard=not args.no_tensorboard, csv_logs=[EVAL_CSV])
     if log.tb_error:
         print(f"dacsac train: no TensorBoard logs: {log.tb_error}", file=sys.stderr)
     log.write_json("config.json", cfg.to_dict())
@@ -306,8 +309,7 @@ def main(args: argparse.Namespace) -> int:
         ev = periodic_evaluation(learner, env, 0, best, out, seed=10_000_000 - 1000,
                                  options=worlds.options(0)[1])
         if ev is not None:
-            log.log_evaluation(0, ev["success_rate"], ev["mean_reward"])
-            log.append_csv("eval.csv", EVAL_FIELDS, ev)
+            log.record_evaluation(ev)
             best = ev["score"] if ev.get("best") else best
     from tqdm import tqdm
 
@@ -329,8 +331,7 @@ def main(args: argparse.Namespace) -> int:
         ev = periodic_evaluation(learner, env, ep + 1, best, out, seed=10_000_000 + ep * 1000,
                                  options=worlds.options(0)[1])
         if ev is not None:
-            log.log_evaluation(ep + 1, ev["success_rate"], ev["mean_reward"])
-            log.append_csv("eval.csv", EVAL_FIELDS, ev)
+            log.record_evaluation(ev)
             held.record(ev)
             if ev.get("best"):
                 best = ev["score"]

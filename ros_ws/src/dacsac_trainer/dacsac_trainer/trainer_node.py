@@ -81,7 +81,7 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image
 
 from dacsac_trainer.assembler import FinishedEpisode, StepRecord
-from dacsac_trainer.runlog import RunLog
+from dacsac_trainer.runlog import EVAL_CSV, RunLog
 from dacsac_trainer.session import FAILED, IDLE, RESETTING, STARTING, SessionSettings, SimSession
 
 PROGRESS_PREFIX = "DACSAC_PROGRESS "
@@ -94,7 +94,6 @@ OUTCOME_NAMES = {
 }
 CHECKPOINT_NAME = "checkpoint.pt"
 EPISODES_CSV = "episodes.csv"
-EVAL_CSV = "eval.csv"  # the periodic evaluations, as dacsac train writes them
 EPISODE_FIELDS = ["episode", "ns", "episode_id", "steps", "outcome", "success", "reward", "distance_to_goal",
                   "complete", "updates", "update_s", "version", "transitions", "wall_s", "episode_s"]
 ACTION_MODES = ("", "continuous", "discrete")
@@ -241,7 +240,8 @@ class TrainerNode(Node):
 
         self.held = HeldEvaluation(self.learner.config.eval.stop_after_passes,
                                    int(extra.get("held_passes", 0)))
-        self.stop_reason = ""
+        self.stop_reason = ""  # why no further episode may start, once that is so (_out_of_budget)
+        self._held_reason = ""
         self._detached = 0  # learn_while_flying: finished episodes whose simulator flies on, not yet learned
         self.budget = int(self.p["episodes"])
         self.runlog = RunLog(self.out_dir, tensorboard=bool(self.p["tensorboard"]),
@@ -460,7 +460,7 @@ class TrainerNode(Node):
 
     def _maybe_reset(self, link: SimLink, now: float) -> None:
         s = link.session
-        if self.episodes_started >= self.budget:
+        if self._out_of_budget(starting=True):
             s.stop()
             return
         if not link.reset_client.service_is_ready():
@@ -589,35 +589,36 @@ class TrainerNode(Node):
         if k > 0 and self.episodes_done % k == 0 and self.episodes_done < self.budget:
             self.save_checkpoint(wait=False)
         if detached:
-            for other in self.links:  # a simulator that was kept back by the budget may start again
-                if other.session.state == IDLE and not self._out_of_budget(starting=True):
-                    other.session.state = STARTING
-            return
+            return  # its simulator was reset (or stopped) when the episode ended
         if not self._out_of_budget(starting=True):
             self._send_reset(link, time.monotonic())
         else:
             link.session.stop()
 
     def _out_of_budget(self, starting: bool = False) -> bool:
-        """True (and ``stop_reason`` set) when no further episode may start: the episode budget is spent
-        (``starting``: counting the episodes in flight), ``time_budget_s`` is over, or the periodic
-        evaluation held (eval.stop_after_passes passing evaluations in a row)."""
-        spent = self.episodes_started if starting else self.episodes_done
+        """True (and ``stop_reason`` set) when no further episode may start: the periodic evaluation
+        held (latched in ``_report_evaluation``), ``time_budget_s`` is over, or the episode budget is
+        spent (``starting``: counting the episodes in flight; it frees up again when a simulator
+        gives up, so it is not latched)."""
+        if self._held_reason:
+            self.stop_reason = self._held_reason
+            return True
         limit = float(self.p["time_budget_s"])
-        if self.held.stop:
-            self.stop_reason = self.stop_reason or (
-                f"{self.held.passes} evaluations in a row passed (>= "
-                f"{self.learner.config.eval.target_success:.0%})")
-        elif spent >= self.budget:
-            self.stop_reason = self.stop_reason or f"episode budget {self.budget} reached"
-        elif limit > 0 and time.monotonic() - self.started >= limit:
-            self.stop_reason = self.stop_reason or f"time budget {limit:.0f} s reached"
-        return bool(self.stop_reason)
+        if limit > 0 and time.monotonic() - self.started >= limit:
+            self.stop_reason = f"time budget {limit:.0f} s reached"
+            return True
+        if (self.episodes_started if starting else self.episodes_done) >= self.budget:
+            self.stop_reason = f"episode budget {self.budget} reached"
+            return True
+        return False
 
     # --------------------------------------------------------------------------- bookkeeping
     def _report_evaluation(self, ev: dict[str, Any]) -> None:
         self.evaluations.append(ev)
         self.held.record(ev)
+        if self.held.stop and not self._held_reason:  # latched: a later evaluation does not undo it
+            self._held_reason = (f"{self.held.passes} evaluations in a row passed (>= "
+                                 f"{self.learner.config.eval.target_success:.0%})")
         print(PROGRESS_PREFIX + json.dumps({"episode": self.episodes_done, "episodes": self.budget,
                                             "eval_success_rate": ev["success_rate"],
                                             "eval_mean_reward": ev["mean_reward"],
@@ -628,10 +629,7 @@ class TrainerNode(Node):
             f"evaluation after episode {ev['episode']}: success {ev['success_rate']:.0%}{cut}, mean reward "
             f"{ev['mean_reward']:.1f} ({ev['seconds']:.1f} s){'; new best.pt' if ev.get('best') else ''}"
             f"{'; passed (' + str(self.held.passes) + ' in a row)' if ev.get('passed') else ''}")
-        self.runlog.log_evaluation(ev["episode"], ev["success_rate"], ev["mean_reward"])
-        from dacsac_trainer.train import EVAL_FIELDS
-
-        self.runlog.append_csv(EVAL_CSV, EVAL_FIELDS, {k: ev.get(k) for k in EVAL_FIELDS})
+        self.runlog.record_evaluation(ev)
 
     def _record(self, link: SimLink, ep: FinishedEpisode, stats: Any) -> None:
         now = time.monotonic()

@@ -23,6 +23,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from dacsac_trainer.runlog import EVAL_CSV
+
 DEFAULT_CONFIG = "ros_ws/src/dacsac_trainer/config/make_train.yaml"
 
 
@@ -47,7 +49,7 @@ def run_seed(seed: int, out: Path, config: str, extra: list[str]) -> dict[str, A
     print(f"ros-train-seeds: seed {seed}: {' '.join(cmd[2:])}", file=sys.stderr, flush=True)
     t0 = time.monotonic()
     with (run_dir / "ros-train.log").open("w") as log:
-        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=os.environ.copy())
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
         try:
             code = proc.wait()
         except KeyboardInterrupt:  # Ctrl-C / SIGTERM: this seed's run checkpoints and stops, then we stop
@@ -61,8 +63,13 @@ def run_seed(seed: int, out: Path, config: str, extra: list[str]) -> dict[str, A
     return meta
 
 
+def _json(path: Path) -> dict[str, Any]:
+    """A run file's JSON, {} when the run did not get to write it."""
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
 def read_evaluations(run_dir: Path) -> list[dict[str, Any]]:
-    path = run_dir / "eval.csv"
+    path = run_dir / EVAL_CSV
     if not path.is_file():
         return []
     rows = []
@@ -76,12 +83,9 @@ def read_evaluations(run_dir: Path) -> list[dict[str, Any]]:
 
 def seed_row(run_dir: Path, seed: int, target: float, max_s: float) -> dict[str, Any]:
     """One seed's figures from its run folder."""
-    meta_path = run_dir / "seed_run.json"
-    meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
-    report = json.loads((run_dir / "report.json").read_text()) if (run_dir / "report.json").is_file() else {}
-    summary = {}
-    if (run_dir / "trainer_summary.json").is_file():
-        summary = json.loads((run_dir / "trainer_summary.json").read_text())
+    meta = _json(run_dir / "seed_run.json")
+    report = _json(run_dir / "report.json")
+    summary = _json(run_dir / "trainer_summary.json")
     ev = report.get("evaluation_best") or report.get("evaluation") or {}
     evals = read_evaluations(run_dir)
     first_pass = next((e["episode"] for e in evals if e["passed"]), None)
@@ -150,12 +154,12 @@ def to_markdown(agg: dict[str, Any]) -> str:
 
 
 def plot_curves(rows: list[dict[str, Any]], path: Path, target: float) -> None:
-    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig = Figure(figsize=(8, 4.5), dpi=110)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
     for r in rows:
         evals = r["evaluations"]
         if not evals:
@@ -176,8 +180,7 @@ def plot_curves(rows: list[dict[str, Any]], path: Path, target: float) -> None:
     ax.set_title("make train: periodic evaluations (x: stopped early, cannot pass; o: passed)")
     ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    fig.savefig(path)
 
 
 def main(args: argparse.Namespace) -> int:
