@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 from pathlib import Path
 
@@ -222,6 +223,7 @@ PROBE = textwrap.dedent(
         for k in sent:
             sent[k] += 1
     node.create_timer(0.1, inject)
+    print("probe ready", flush=True)  # the test starts the stack only after this line
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
@@ -248,6 +250,25 @@ def _test_stack_yaml(repo_root: Path, out: Path, **overrides) -> Path:
 LEARNER_YAML = "ros_ws/src/dacsac_trainer/config/ros_test_learner.yaml"
 
 
+def _wait_for_probe(probe: subprocess.Popen, timeout_s: float = 60.0) -> None:
+    """Block until PROBE prints its ready line: its subscriptions exist before any stack node starts, so
+    it sees every command from the first one (on a loaded machine its rclpy import can take longer than
+    a 3-episode stack run)."""
+    seen: list[str] = []
+    ready = threading.Event()
+
+    def read() -> None:
+        for line in probe.stdout:
+            seen.append(line)
+            if line.strip() == "probe ready":
+                ready.set()
+                return
+
+    threading.Thread(target=read, daemon=True).start()
+    if not ready.wait(timeout_s):
+        raise AssertionError(f"the probe did not start within {timeout_s} s: {''.join(seen)[-2000:]}")
+
+
 def _probed_run(repo_root: Path, tmp_path: Path, ros_env: dict[str, str], inject_s: float,
                 trainer_parameters: dict, stack_overrides: dict, learner_yaml: Path | None = None,
                 **options):
@@ -264,6 +285,7 @@ def _probed_run(repo_root: Path, tmp_path: Path, ros_env: dict[str, str], inject
                              text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                              start_new_session=True)
     try:
+        _wait_for_probe(probe)
         opts = config.StackOptions(config_path=cfg, world="env1", num_sims=1, out_dir=out,
                                    train_config=str(learner_yaml or repo_root / LEARNER_YAML),
                                    report=False, progress=False,
@@ -359,7 +381,7 @@ def test_discrete_actions_over_three_processes(repo_root: Path, tmp_path: Path,
     assert not off, (off[:5], table, probe_log)
     summary = json.loads((out / "trainer_summary.json").read_text())
     assert summary["episodes"] == 3
-    assert sum(c != (0.0, 0.0) for c in cmds) >= summary["transitions"] > 0
+    assert sum(c != (0.0, 0.0) for c in cmds) >= summary["transitions"] > 0, (len(cmds), probe_log)
     assert "none of the discrete actions" not in trainer_log and "clipped" not in sim_log
     for payload in rec["weights"].values():  # every pushed payload carries the table
         assert Policy.from_weights(base64.b64decode(payload)).discrete_actions == table
