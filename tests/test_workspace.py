@@ -130,19 +130,23 @@ def test_colcon_build_from_clean(tmp_path: Path) -> None:
     shutil.rmtree(tmp_path, ignore_errors=True)
 
 
-def test_dacsac_command_and_subcommand_help() -> None:
+def test_dacsac_command_and_subcommand_help(capsys: pytest.CaptureFixture[str]) -> None:
+    """The installed console script runs (top-level and one subcommand's help, as processes); every
+    subcommand and bench sub-subcommand has a real --help, checked in this process through the same
+    parser (a process per subcommand cost ~1.7 s of imports each)."""
     exe = shutil.which("dacsac")
     assert exe, "the dacsac command is not on PATH (make setup installs it into .venv/bin)"
-    top = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=60)
-    assert top.returncode == 0, top.stderr
-    from dacsac_trainer.cli import build_parser
+    for argv in ([exe, "--help"], [exe, "bench", "ros", "--help"]):
+        result = subprocess.run(argv, capture_output=True, text=True, timeout=60)
+        assert result.returncode == 0 and "usage:" in result.stdout, (argv, result.stderr)
+    from dacsac_trainer.cli import BENCH_COMMANDS, COMMANDS, build_parser
 
-    parser = build_parser()
-    sub = next(a for a in parser._actions if a.dest == "command")
-    for name in sub.choices:
-        result = subprocess.run([exe, name, "--help"], capture_output=True, text=True, timeout=60)
-        assert result.returncode == 0, f"dacsac {name} --help failed: {result.stderr}"
-        assert "usage:" in result.stdout
+    names = [[name] for name, _, _ in COMMANDS] + [["bench", name] for name, _, _ in BENCH_COMMANDS]
+    for argv in names:
+        with pytest.raises(SystemExit) as exit_info:
+            build_parser().parse_args([*argv, "--help"])
+        out = capsys.readouterr().out
+        assert exit_info.value.code == 0 and out.startswith("usage: dacsac " + " ".join(argv)), (argv, out)
 
 
 def test_env_sh_keeps_discovery_on_localhost() -> None:

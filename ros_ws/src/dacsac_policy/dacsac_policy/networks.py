@@ -24,6 +24,7 @@ import struct
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -224,10 +225,13 @@ class Actor(nn.Module):
             self.log_std = nn.Linear(cfg.hidden_dim, cfg.action_dim)
         else:
             self.mean = nn.Linear(cfg.hidden_dim, cfg.action_dim)
-        low = torch.tensor(cfg.action_low, dtype=torch.float32)
-        high = torch.tensor(cfg.action_high, dtype=torch.float32)
-        self.register_buffer("action_center", (high + low) / 2, persistent=False)
-        self.register_buffer("action_scale", (high - low) / 2, persistent=False)
+        # Centre and half-range in numpy float32 (the same values as torch float32 arithmetic): on meta
+        # tensors (weights.actor_numel builds the actor there) that arithmetic goes through a torch
+        # reference op that imports torch._dynamo, ~1.2 s at a node's first weights message.
+        low = np.asarray(cfg.action_low, dtype=np.float32)
+        high = np.asarray(cfg.action_high, dtype=np.float32)
+        self.register_buffer("action_center", torch.tensor((high + low) / 2), persistent=False)
+        self.register_buffer("action_scale", torch.tensor((high - low) / 2), persistent=False)
 
     def head_params(self) -> list[nn.Parameter]:
         """Parameters outside the encoder (what the actor optimiser trains when sharing)."""

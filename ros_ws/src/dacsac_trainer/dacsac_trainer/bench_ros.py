@@ -39,6 +39,9 @@ def _learner_yaml(config_path: str | None, learn: bool, max_steps: int, image: i
                                     "image_height": image}}
     if not learn:
         over["learning"] = {"update_ratio": 0.0}
+    # No periodic evaluation: the in-process loop has none, and in the ROS loop the trainer's 50-round
+    # evaluations (default.yaml: every 50 episodes) would take CPU from the simulator and policy.
+    over["eval"] = {"every_episodes": 0}
     cfg = cfg.with_overrides(over)
     path.write_text(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
     return path

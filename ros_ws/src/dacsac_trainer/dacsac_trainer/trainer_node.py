@@ -69,13 +69,14 @@ from dacsac_interfaces.srv import Reset
 from dacsac_policy.weights import WEIGHTS_FORMAT
 from dacsac_ros.params import ParameterTable, declare_parameters, float_range, int_range, set_parameters
 from dacsac_ros.qos import latched_qos, reliable_qos
+from dacsac_ros.spin import make_executor
 from dacsac_ros.stamps import stamp_to_ns, yaw_from_quaternion
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image
@@ -764,9 +765,11 @@ def main(args: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _on_signal)
     node = None
     code = 0
-    # SingleThreadedExecutor, not the EventsExecutor of the other nodes: with it, one make train run
-    # stalled after a lost step_info (rclpy 7.1.5, 2026-12-14; not understood, so not taken).
-    executor = SingleThreadedExecutor()
+    # The executor of every dacsac node (dacsac_ros.spin.make_executor: EventsExecutor unless
+    # DACSAC_EXECUTOR=single). With two simulators it carried `dacsac bench ros --num-sims 2` from
+    # ~590 to ~745 steps/s (docs/benchmarks.md); an episode whose first step is lost is recovered by
+    # the session either way (SimSession.lost_episodes).
+    executor = make_executor()
     try:
         node = TrainerNode()
         executor.add_node(node)

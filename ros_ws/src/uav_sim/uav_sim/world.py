@@ -48,6 +48,10 @@ SHIPPED_WORLDS = ("env1", "env2", "env3")
 MAX_WORLD_BYTES = 1 << 20  # a world file is a few kB; anything above 1 MiB is refused unread
 _CHECKED: dict[World, None] = {}  # worlds whose free path was already proven (a reset reloads them)
 _CHECKED_LIMIT = 64
+# Parsed worlds by (file, its text, order, path check): a simulator reloads its world file at every
+# reset, and parsing the YAML was ~8 % of sim_node's time per step in `dacsac bench ros`. The file is
+# still read each time, so an edited file is parsed anew.
+_PARSED: dict[tuple[str, str, str | None, bool], World] = {}
 
 
 def _resolve_source(name_or_path: str) -> Path:
@@ -110,6 +114,9 @@ def load_world(name_or_path: str, obstacle_order: str | None = None, *, check_pa
         return generate_world(seed, GeneratorConfig())  # solvable by construction
     path = _resolve_source(name_or_path)
     text = read_world_text(path, max_bytes)
+    key = (str(path), text, obstacle_order, check_path)
+    if key in _PARSED:
+        return _PARSED[key]
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -122,4 +129,7 @@ def load_world(name_or_path: str, obstacle_order: str | None = None, *, check_pa
         if len(_CHECKED) >= _CHECKED_LIMIT:
             _CHECKED.pop(next(iter(_CHECKED)))
         _CHECKED[world] = None
+    if len(_PARSED) >= _CHECKED_LIMIT:
+        _PARSED.pop(next(iter(_PARSED)))
+    _PARSED[key] = world
     return world
