@@ -29,6 +29,7 @@ sac:
   discrete_target_entropy_ratio: 0.5
   actor_update_every: 1       # actor + alpha step every k critic steps
   grad_clip: 10.0             # max gradient norm, null = off
+  n_step: 1                   # rewards summed before the TD target bootstraps (1 = one-step SAC) [paper]
 td3:
   policy_noise: 0.2
   noise_clip: 0.5

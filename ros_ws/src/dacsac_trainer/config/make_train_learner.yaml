@@ -1,10 +1,19 @@
-# Learner config of `make train` (make_train.yaml): config/default.yaml, plus an evaluation schedule that
-# ends training once the result is good enough to hold on fresh rounds. Every 10 episodes, 100
-# deterministic Env1 rounds of the exported actor, cut short as soon as more than 3 fail (so a poor
-# policy costs a few rounds); the first evaluation with >= 97 % ends the run and is best.pt. Training on
-# after a pass did not hold it, and a pass at 95 % over 50 rounds flew 0.90 on fresh rounds once
-# (docs/ros.md, make train), hence the stricter bar; the launcher then flies best.pt on 100 fresh rounds.
+# Learner config of `make train` (make_train.yaml): config/default.yaml with 3-step TD targets, plus an
+# evaluation schedule that ends training once the result is good enough to hold on fresh rounds.
+#
+# sac.n_step 3: the target sums three rewards before it bootstraps, so the arrival bonus reaches the
+# start of a 100-step flight in a third of the updates. Over five seeds it took make train from
+# 3 of 5 seeds >= 0.95 in 6.6-8.8 min to 5 of 5 in 3.7-6.2 min (docs/ros.md, make train over seeds).
+# The paper's one-step SAC stays the default of default.yaml (dacsac train).
+#
+# Every 10 episodes, 100 deterministic Env1 rounds of the exported actor, cut short as soon as more
+# than 3 fail (so a poor policy costs a few rounds); the first evaluation with >= 97 % ends the run and
+# is best.pt. Training on after a pass did not hold it, and a pass at 95 % over 50 rounds flew 0.90 on
+# fresh rounds once (docs/ros.md, make train), hence the stricter bar; the launcher then flies best.pt
+# on 100 fresh rounds.
 extends: default.yaml
+sac:
+  n_step: 3
 eval:
   every_episodes: 10
   episodes: 100

@@ -107,16 +107,40 @@ class ReplayPool:
             out = np.concatenate([out, cand[self.valid[cand]]])
         return out[:n]
 
-    def gather(self, idx: np.ndarray) -> dict[str, np.ndarray]:
-        nxt = (idx + 1) % self.capacity
+    def gather(self, idx: np.ndarray, n_step: int = 1, gamma: float = 0.99) -> dict[str, np.ndarray]:
+        """The transitions starting at slots ``idx`` as n-step transitions of their episodes.
+
+        ``reward`` = sum_{k<m} gamma^k r_{t+k} and ``next_*`` = frame t+m, where m <= n_step stops
+        early at the episode's end: a terminal step (``done`` = 1) or the last stored transition of
+        the episode (a truncation: bootstrapped from its last frame); ``discount`` = gamma^m, the
+        factor of the bootstrapped value. With n_step 1 that is the one-step transition (r_t, frame
+        t+1, gamma). Transitions chain only along valid slots, which never cross into another episode.
+        """
+        cap = self.capacity
+        reward = self.reward[idx].astype(np.float64)
+        done = self.terminated[idx].copy()
+        nxt = (idx + 1) % cap
+        discount = np.full(len(idx), gamma, dtype=np.float64)
+        alive = ~done
+        for k in range(1, n_step):
+            slot = (idx + k) % cap
+            step = alive & self.valid[slot]
+            if not step.any():
+                break
+            reward += np.where(step, gamma**k * self.reward[slot], 0.0)
+            nxt = np.where(step, (slot + 1) % cap, nxt)
+            discount = np.where(step, gamma ** (k + 1), discount)
+            done = np.where(step, self.terminated[slot], done)
+            alive = step & ~self.terminated[slot]
         return {
             "depth": self._decode(self.depth[idx]),
             "state": self.state[idx],
             "action": self.action[idx],
-            "reward": self.reward[idx],
+            "reward": reward.astype(np.float32),
             "next_depth": self._decode(self.depth[nxt]),
             "next_state": self.state[nxt],
-            "done": self.terminated[idx].astype(np.float32),
+            "done": done.astype(np.float32),
+            "discount": discount.astype(np.float32),
         }
 
     def state_dict(self) -> dict[str, object]:
@@ -204,13 +228,15 @@ class DualPool:
         k = round(self.success_fraction * n)
         return {"success": k, "failure": n - k}
 
-    def sample(self, n: int, rng: np.random.Generator) -> dict[str, torch.Tensor]:
-        """A batch of n transitions as float32 tensors (depth (n, 1, S, S), ...)."""
+    def sample(self, n: int, rng: np.random.Generator, n_step: int = 1,
+               gamma: float = 0.99) -> dict[str, torch.Tensor]:
+        """A batch of n (n_step-) transitions as float32 tensors (depth (n, 1, S, S), ...;
+        ReplayPool.gather)."""
         parts = []
         for name, k in self.split(n).items():
             if k:
                 pool = self.pools[name]
-                parts.append(pool.gather(pool.sample_indices(k, rng)))
+                parts.append(pool.gather(pool.sample_indices(k, rng), n_step, gamma))
         return {key: torch.from_numpy(np.concatenate([p[key] for p in parts])) for key in parts[0]}
 
     def state_dict(self) -> dict[str, object]:

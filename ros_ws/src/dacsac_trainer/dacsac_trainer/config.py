@@ -45,7 +45,9 @@ class SACConfig:
     """gamma discount; tau Polyak rate of the Q heads' targets, encoder_tau of the target encoder [sac];
     learning rates (Adam); init_alpha temperature at start; target_entropy None = -|A| (continuous,
     [sac]) or discrete_target_entropy_ratio * log(n) (discrete); actor_update_every: actor and alpha
-    step every k critic steps; grad_clip: max grad norm (None = off)."""
+    step every k critic steps; grad_clip: max grad norm (None = off); n_step: the TD target sums
+    this many rewards of the stored episode before it bootstraps (1 = one-step SAC [paper]; cut at
+    the episode's end, Rainbow/DrQ-v2 n-step returns without off-policy correction)."""
 
     gamma: float = 0.99
     tau: float = 0.01
@@ -59,6 +61,7 @@ class SACConfig:
     discrete_target_entropy_ratio: float = 0.5
     actor_update_every: int = 1
     grad_clip: float | None = 10.0
+    n_step: int = 1
 
 
 @dataclass
@@ -183,6 +186,8 @@ class TrainConfig:
             raise ConfigError("learning.update_ratio must be >= 0")
         if self.sac.batch_size < 1:
             raise ConfigError("sac.batch_size must be >= 1")
+        if not 1 <= self.sac.n_step <= 100:
+            raise ConfigError("sac.n_step must be in [1, 100]")
         if not 0.0 <= self.eval.target_success <= 1.0:
             raise ConfigError("eval.target_success must be in [0, 1]")
         if self.eval.stop_after_passes < 0 or self.eval.every_episodes < 0 or self.eval.episodes < 0:

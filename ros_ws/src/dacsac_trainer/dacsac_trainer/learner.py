@@ -248,7 +248,7 @@ class Learner:
         """One DEBP batch. An agent with ``uses_success_mask`` (bags/offline.py's clone term) also gets
         ``bc_mask``: 1 on the rows drawn from the success pool (they come first), else 0."""
         n = self.config.sac.batch_size
-        batch = self.pool.sample(n, self.rng)
+        batch = self.pool.sample(n, self.rng, self.config.sac.n_step, self.config.sac.gamma)
         if getattr(self.agent, "uses_success_mask", False):
             mask = torch.zeros(n)
             mask[: self.pool.split(n).get("success", 0)] = 1.0

@@ -1,7 +1,8 @@
 """SAC update rules on batches (continuous tanh-Gaussian and SAC-Discrete); nothing about environments.
 
 Batches are dicts of float32 tensors from ``buffers.DualPool.sample``: depth, state, action
-(physical units; discrete: index), reward, next_depth, next_state, done (1 = terminated, no bootstrap).
+(physical units; discrete: index), reward, next_depth, next_state, done (1 = terminated, no bootstrap)
+and discount (gamma^m of an m-step transition, sac.n_step).
 Temperature: alpha = exp(log_alpha), trained on eq. 4, F(alpha) = E[-alpha log pi(a|s) - alpha H_target],
 through log_alpha.
 """
@@ -176,7 +177,7 @@ class SAC(Agent):
         obs, nxt = self._augment(batch)
         st, nst = self._state(batch["state"]), self._state(batch["next_state"])
         reward, done = batch["reward"], batch["done"]
-        gamma = self.cfg.sac.gamma
+        gamma = batch.get("discount", self.cfg.sac.gamma)  # gamma^m of an m-step transition
         alpha = self.log_alpha.detach().exp()
         with torch.no_grad():
             tfeat = self.critic_target.encoder(nxt, nst)

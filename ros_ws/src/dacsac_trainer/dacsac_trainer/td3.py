@@ -48,7 +48,8 @@ class TD3(Agent):
             )
             na = (na + noise).clamp(-1.0, 1.0)
             tq1, tq2 = self.critic_target.q(tfeat, na)
-            target = batch["reward"] + self.cfg.sac.gamma * (1.0 - batch["done"]) * torch.min(tq1, tq2)
+            gamma = batch.get("discount", self.cfg.sac.gamma)  # gamma^m of an m-step transition
+            target = batch["reward"] + gamma * (1.0 - batch["done"]) * torch.min(tq1, tq2)
         feat = self.critic.encoder(obs, st)
         q1, q2 = self.critic.q(feat, self.actor.to_normalized(batch["action"]))
         critic_loss = F.mse_loss(q1, target) + F.mse_loss(q2, target)

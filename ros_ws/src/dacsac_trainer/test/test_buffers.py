@@ -36,6 +36,58 @@ def test_transitions_pair_consecutive_frames_and_wrap():
     np.testing.assert_array_equal(b["done"], (b["state"][:, 0] == 9).astype(np.float32))
 
 
+def _reference_n_step(rewards, terminal_at, n, gamma, t):
+    """(return, steps m, done) of an n-step transition from step t of one stored episode, by hand."""
+    total, m = 0.0, 0
+    for k in range(n):
+        if t + k >= len(rewards):  # past the last transition: bootstrap from the last frame
+            break
+        total += gamma**k * rewards[t + k]
+        m += 1
+        if t + k == terminal_at:
+            return total, m, True
+    return total, m, False
+
+
+@pytest.mark.parametrize("n_step", [1, 3, 5])
+def test_n_step_transitions_sum_rewards_and_stop_at_the_episode_end(n_step):
+    """Each sampled n-step transition equals a hand computation over its own episode: the sum of up
+    to n discounted rewards, the frame after them, done where a terminal step is among them, and
+    discount gamma^m; windows never run into the next episode, also across the ring's wrap."""
+    gamma = 0.9
+    pool = ReplayPool(40, (1, 4, 4), 2, 2)
+    rng = np.random.default_rng(1)
+    episodes = {}
+    for k, (frames, terminal) in enumerate([(11, True), (8, False), (13, True), (9, False), (12, True)]):
+        ep = _episode(frames, float(k))
+        ep.reward = rng.normal(size=frames).astype(np.float32)
+        ep.terminated = np.zeros(frames, bool)
+        if terminal:
+            ep.terminated[frames - 2] = True  # the last transition ends the episode; else truncated
+        pool.add(ep)
+        episodes[float(k)] = (ep.reward[:frames - 1], frames - 2 if terminal else -1)
+    b = pool.gather(pool.sample_indices(600, rng), n_step, gamma)
+    assert set(np.unique(b["state"][:, 1])) >= {3.0, 4.0}
+    for i in range(600):
+        t, tag = int(b["state"][i, 0]), float(b["state"][i, 1])
+        rewards, terminal_at = episodes[tag]
+        ret, m, done = _reference_n_step(rewards, terminal_at, n_step, gamma, t)
+        assert b["reward"][i] == pytest.approx(ret, rel=1e-5, abs=1e-5)
+        assert b["next_state"][i, 0] == t + m and b["next_state"][i, 1] == tag
+        assert b["done"][i] == float(done)
+        assert b["discount"][i] == pytest.approx(gamma**m)
+
+
+def test_one_step_gather_is_the_plain_transition():
+    pool = ReplayPool(30, (1, 4, 4), 2, 2)
+    pool.add(_episode(11, 0.0))
+    idx = np.arange(10)
+    b = pool.gather(idx)
+    np.testing.assert_array_equal(b["reward"], pool.reward[idx])
+    np.testing.assert_array_equal(b["discount"], np.full(10, 0.99, np.float32))
+    np.testing.assert_array_equal(b["next_state"][:, 0], idx + 1)
+
+
 def test_uint8_storage_is_compact_and_close():
     pool = ReplayPool(1_000_000, (1, 32, 32), 2, 2, "uint8")
     assert pool.depth.dtype == np.uint8 and pool.depth.nbytes == 1_000_000 * 1024

@@ -1,5 +1,7 @@
 """Learner: delayed learning, routing, version, weights payload, SAC-Discrete, TD3, baselines."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -96,6 +98,25 @@ def test_baselines_run_updates(baseline):
         assert isinstance(a, int)
     else:
         assert a.shape == (2,)
+
+
+def test_n_step_batches_reach_the_update(small_config):
+    """sac.n_step 3: batches carry m-step returns with discount gamma^m (m <= 3, shorter only at an
+    episode's end), and the SAC update trains on them."""
+    cfg = small_config.with_overrides({"sac": {"n_step": 3}})
+    env = ToyCorridor()
+    learner = Learner.from_env(env, cfg)
+    _fill(learner, env, 8)
+    batch = learner.sample_batch()
+    gamma = cfg.sac.gamma
+    powers = np.round(np.log(batch["discount"].numpy()) / np.log(gamma)).astype(int)
+    assert set(powers.tolist()) <= {1, 2, 3} and 3 in powers
+    np.testing.assert_allclose(batch["discount"].numpy(), gamma**powers, rtol=1e-6)
+    before = _params(learner)
+    learner.agent.update(batch)
+    assert not all(torch.equal(a, b) for a, b in zip(before, _params(learner), strict=True))
+    with pytest.raises(ConfigError, match="n_step"):
+        cfg.with_overrides({"sac": {"n_step": 0}})
 
 
 def test_config_yaml_and_errors(tmp_path):
@@ -241,4 +262,7 @@ def test_config_extends_another_file(tmp_path):
     with pytest.raises(ConfigError, match="extend itself"):
         TrainConfig.from_yaml(loop)
     shipped = TrainConfig.from_yaml(DEFAULT_CONFIG_PATH.parent / "make_train_learner.yaml")
-    assert shipped.eval.stop_after_passes == 1 and shipped.sac == load_config().sac
+    # make train's learner: default.yaml with 3-step targets and its evaluation schedule
+    assert shipped.eval.stop_after_passes == 1
+    assert shipped.sac == dataclasses.replace(load_config().sac, n_step=3)
+    assert shipped.network == load_config().network and shipped.buffer == load_config().buffer
