@@ -7,7 +7,7 @@
 /dacsac_stack:
   ros__parameters:
     world: env1
-    episodes: 400             # cap; training normally ends earlier, when two evaluations in a row pass
+    episodes: 400             # cap; training normally ends earlier, at the first passing evaluation
                               # (make_train_learner.yaml) or at time_budget_s
     time_budget_s: 480.0      # training time (s): no episode starts after it; with start-up and the
                               # final evaluation the run fits 10 minutes (docs/ros.md, make train)
