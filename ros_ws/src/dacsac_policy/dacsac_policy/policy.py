@@ -124,7 +124,8 @@ class Policy:
 
     def load_weights(self, payload: bytes, require_newer: bool = True) -> int:
         """Validate and swap in new weights; return the new version. Raises WeightsError, keeping the
-        current weights, if the payload is garbage, its config or shapes differ, or it is not newer."""
+        current weights, if the payload is garbage, its config, discrete table, field of view or shapes
+        differ, or it is not newer."""
         state, meta = decode_weights(payload)
         try:
             same = ActorConfig.from_dict(meta["config"]).to_dict() == self.config.to_dict()
@@ -137,6 +138,10 @@ class Policy:
         if table != self.discrete_actions:
             raise WeightsError(f"weights payload has another discrete action table {table} "
                                f"(this policy: {self.discrete_actions})")
+        fov = _fov_of(meta)
+        if fov != self.fov_deg:  # the camera crop was fitted to this policy's field of view
+            raise WeightsError(f"weights payload was trained for a field of view of {fov[0]:g} x "
+                               f"{fov[1]:g} deg (this policy: {self.fov_deg[0]:g} x {self.fov_deg[1]:g} deg)")
         validate_state_dict(state, self.actor)
         fresh = Actor(self.config).eval()
         fresh.load_state_dict(state)

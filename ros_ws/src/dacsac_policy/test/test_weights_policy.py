@@ -55,6 +55,10 @@ def test_swap_rejects_shape_mismatch_old_version_and_keeps_weights():
         policy.load_weights(encode_weights(state, meta))
     with pytest.raises(WeightsError, match="not newer"):
         policy.load_weights(_payload(cfg, version=1, seed=5))
+    # Same network, trained for another camera: refused (the node fitted its crop to this policy's fov).
+    state, meta = decode_weights(_payload(cfg, version=5))
+    with pytest.raises(WeightsError, match="field of view of 70 x 50 deg"):
+        policy.load_weights(encode_weights(state, {**meta, "fov_deg": [70.0, 50.0]}))
     np.testing.assert_array_equal(policy.act(depth, (1.0, 0.0)), before)
     assert policy.load_weights(_payload(cfg, version=4, seed=5)) == 4
     assert not np.array_equal(policy.act(depth, (1.0, 0.0)), before)
