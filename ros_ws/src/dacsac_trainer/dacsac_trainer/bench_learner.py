@@ -65,12 +65,12 @@ def run(
         learner._store(ep, success=i % 2 == 0)
     batch_size = cfg.sac.batch_size
     for _ in range(10):
-        learner.agent.update(learner.pool.sample(batch_size, learner.rng))
+        learner.agent.update(learner.sample_batch())
     t0 = time.perf_counter()
     for _ in range(updates):
-        learner.agent.update(learner.pool.sample(batch_size, learner.rng))
+        learner.agent.update(learner.sample_batch())
     dt = time.perf_counter() - t0
-    top_ops = profile_updates(learner, batch_size, profile) if profile > 0 else None
+    top_ops = profile_updates(learner, profile) if profile > 0 else None
     torch.set_num_threads(act_threads)
     _, payload = learner.actor_weights()
     policy = Policy.from_weights(payload)
@@ -107,14 +107,14 @@ def run(
     }
 
 
-def profile_updates(learner: Learner, batch_size: int, updates: int, top: int = 12) -> list[dict[str, Any]]:
+def profile_updates(learner: Learner, updates: int, top: int = 12) -> list[dict[str, Any]]:
     """torch.profiler over ``updates`` more updates: the operators with the most self CPU time, per
     update (ms and calls), to show where an update's time goes."""
     from torch.profiler import ProfilerActivity, profile
 
     with profile(activities=[ProfilerActivity.CPU]) as prof:
         for _ in range(updates):
-            learner.agent.update(learner.pool.sample(batch_size, learner.rng))
+            learner.agent.update(learner.sample_batch())
     rows = sorted(prof.key_averages(), key=lambda e: e.self_cpu_time_total, reverse=True)[:top]
     return [{"op": e.key, "self_ms_per_update": round(e.self_cpu_time_total / 1e3 / updates, 3),
              "calls_per_update": round(e.count / updates, 1)} for e in rows]

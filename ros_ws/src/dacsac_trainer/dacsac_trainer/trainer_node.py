@@ -767,8 +767,9 @@ def main(args: list[str] | None = None) -> int:
     code = 0
     # The executor of every dacsac node (dacsac_ros.spin.make_executor: EventsExecutor unless
     # DACSAC_EXECUTOR=single). With two simulators it carried `dacsac bench ros --num-sims 2` from
-    # ~590 to ~745 steps/s (docs/benchmarks.md); an episode whose first step is lost is recovered by
-    # the session either way (SimSession.lost_episodes).
+    # ~590 to ~745 steps/s against this node alone on SingleThreadedExecutor (docs/benchmarks.md, loop
+    # speed 2026-12-14); an episode whose first step is lost is recovered by the session either way
+    # (SimSession.lost_episodes).
     executor = make_executor()
     try:
         node = TrainerNode()

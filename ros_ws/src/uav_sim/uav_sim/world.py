@@ -46,12 +46,11 @@ __all__ = [
 WORLDS_DIR = Path(__file__).resolve().parent / "worlds"
 SHIPPED_WORLDS = ("env1", "env2", "env3")
 MAX_WORLD_BYTES = 1 << 20  # a world file is a few kB; anything above 1 MiB is refused unread
-_CHECKED: dict[World, None] = {}  # worlds whose free path was already proven (a reset reloads them)
-_CHECKED_LIMIT = 64
-# Parsed worlds by (file, its text, order, path check): a simulator reloads its world file at every
-# reset, and parsing the YAML was ~8 % of sim_node's time per step in `dacsac bench ros`. The file is
-# still read each time, so an edited file is parsed anew.
-_PARSED: dict[tuple[str, str, str | None, bool], World] = {}
+# Loaded worlds by (file, its text, order, path check), the free path already proven where asked for:
+# a simulator reloads its world file at every reset, and parsing the YAML was ~8 % of sim_node's time
+# per step in `dacsac bench ros`. The file is still read each time, so an edited file is loaded anew.
+_LOADED: dict[tuple[str, str, str | None, bool], World] = {}
+_LOADED_LIMIT = 64
 
 
 def _resolve_source(name_or_path: str) -> Path:
@@ -115,8 +114,8 @@ def load_world(name_or_path: str, obstacle_order: str | None = None, *, check_pa
     path = _resolve_source(name_or_path)
     text = read_world_text(path, max_bytes)
     key = (str(path), text, obstacle_order, check_path)
-    if key in _PARSED:
-        return _PARSED[key]
+    if key in _LOADED:
+        return _LOADED[key]
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -124,12 +123,9 @@ def load_world(name_or_path: str, obstacle_order: str | None = None, *, check_pa
         at = f" at line {where.line + 1}, column {where.column + 1}" if where is not None else ""
         raise WorldError(f"{path}: field '<yaml>': not valid YAML{at}") from None
     world = world_from_dict(data, source=str(path), obstacle_order=obstacle_order)
-    if check_path and data.get("check_path", True) and world not in _CHECKED:
+    if check_path and data.get("check_path", True):
         check_free_path(world)
-        if len(_CHECKED) >= _CHECKED_LIMIT:
-            _CHECKED.pop(next(iter(_CHECKED)))
-        _CHECKED[world] = None
-    if len(_PARSED) >= _CHECKED_LIMIT:
-        _PARSED.pop(next(iter(_PARSED)))
-    _PARSED[key] = world
+    if len(_LOADED) >= _LOADED_LIMIT:
+        _LOADED.pop(next(iter(_LOADED)))
+    _LOADED[key] = world
     return world
