@@ -270,16 +270,35 @@ def test_killed_recorder_bag_is_readable_and_reindexable(tmp_path: Path) -> None
     assert indep == counts
 
 
-def test_ros_train_record_adds_the_recorder_first(tmp_path: Path) -> None:
-    from dacsac_trainer.bags.collect import recorder_spec
-    from dacsac_trainer.cli import build_parser
+def test_ros_train_record_bag_holds_every_learned_episode_from_step_zero(tmp_path: Path) -> None:
+    """``ros-train --record``: the trainer (wait_for_start) resets nothing before the recorder hears every
+    simulator topic, so each episode the trainer learned is in the bag from its step 0, with its every
+    step, and the bag has a weights marker for every version pushed."""
+    bag, out = tmp_path / "bag", tmp_path / "run"
+    res = _dacsac("ros-train", "--record", str(bag), "--episodes", "3", "--out", str(out),
+                  "--config", str(CONFIG / "ros_test.yaml"),
+                  "--train-config", str(CONFIG / "ros_test_learner.yaml"),
+                  "--no-report", "--no-progress", "--max-wall-s", "150",
+                  env=_env(60 + (os.getpid() + 7) % 30), timeout=200)
+    assert res.returncode == 0, res.stderr[-3000:]
+    recorder_log = (out / "logs" / "recorder.log").read_text()
+    assert "called /trainer_node/start: success=True" in recorder_log, recorder_log[-2000:]
+    learned = json.loads((out / "trainer_summary.json").read_text())["episode_log"]
+    assert len(learned) == 3
+    counts, _stamps, infos = independent_read(bag)
+    steps: dict[int, list[int]] = {}
+    (info_topic,) = infos  # one simulator: /sim0/step_info
+    ns = info_topic[: -len("step_info")]
+    for episode_id, step, *_ in infos[info_topic]:
+        steps.setdefault(int(episode_id), []).append(int(step))
+    for ep in learned:  # step 0 (the reset's observation) and every step after it (a lockstep simulator
+        # publishes an observation again when no answer came within republish_timeout: a busy host)
+        assert sorted(set(steps.get(ep["episode_id"], []))) == list(range(ep["steps"] + 1)), (ep, steps)
+    assert counts[ns + "cmd_vel"] >= sum(ep["steps"] for ep in learned)
 
-    args = build_parser().parse_args(["ros-train", "--record", str(tmp_path / "bag"), "--num-sims", "2"])
-    assert args.record == str(tmp_path / "bag")
-    spec = recorder_spec(Path(args.record), ["sim0", "sim1"])
-    argv = spec.argv(Path("/bin/true"))
-    assert argv[:2] == ["/bin/true", "--ros-args"]
-    assert (
-        f"out:={json.dumps(str((tmp_path / 'bag').resolve()))}" in argv
-        and 'namespaces:=["sim0", "sim1"]' in argv
-    )
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([bag]) as reader:  # the weights markers: version 0 (latched) and one per learned episode
+        conns = [c for c in reader.connections if c.topic == ns + "policy/weights"]
+        versions = sorted(reader.deserialize(raw, c.msgtype).version for c, _t, raw in reader.messages(conns))
+    assert versions == list(range(len(learned) + 1)), versions

@@ -11,7 +11,6 @@ import signal
 import subprocess
 import sys
 import textwrap
-import threading
 import time
 from pathlib import Path
 
@@ -168,11 +167,14 @@ def test_assembler_bounds_what_it_holds() -> None:
 PROBE = textwrap.dedent(
     """
     # Records what the policy and the trainer say in /sim0, and feeds the trainer bad input meanwhile.
+    # The trainer waits for its ~/start call (wait_for_start); the probe makes it once every topic of the
+    # stack is matched both ways, so nothing from the first step on is published before it listens.
     import base64, json, math, signal, sys, time
     import rclpy
     from rclpy.node import Node
     from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
     from dacsac_interfaces.msg import PolicyWeights, StepInfo
+    from std_srvs.srv import Trigger
     from geometry_msgs.msg import PoseStamped, TwistStamped
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import Image
@@ -185,29 +187,32 @@ PROBE = textwrap.dedent(
                          durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
     rec = {"depth": {}, "odom": {}, "cmd": {}, "info": {}, "weights": {}, "goal": None}
     key = lambda st: str(st.sec * 1_000_000_000 + st.nanosec)
-    node.create_subscription(Image, "/sim0/depth/image", lambda m: rec["depth"].__setitem__(
+    subs = {}
+    def listen(cls, topic, callback, qos):
+        subs[topic] = node.create_subscription(cls, topic, callback, qos)
+    listen(Image, "/sim0/depth/image", lambda m: rec["depth"].__setitem__(
         key(m.header.stamp), [m.height, m.width, base64.b64encode(bytes(m.data)).decode()]), rel)
     def on_odom(m):
         p, q = m.pose.pose.position, m.pose.pose.orientation
         rec["odom"][key(m.header.stamp)] = [p.x, p.y, math.atan2(2 * (q.w * q.z + q.x * q.y),
                                                                1 - 2 * (q.y * q.y + q.z * q.z))]
-    node.create_subscription(Odometry, "/sim0/odom", on_odom, rel)
-    node.create_subscription(TwistStamped, "/sim0/cmd_vel", lambda m: rec["cmd"].setdefault(
+    listen(Odometry, "/sim0/odom", on_odom, rel)
+    listen(TwistStamped, "/sim0/cmd_vel", lambda m: rec["cmd"].setdefault(
         key(m.header.stamp), [m.twist.linear.x, m.twist.angular.z]), rel)
-    node.create_subscription(StepInfo, "/sim0/step_info", lambda m: rec["info"].setdefault(
+    listen(StepInfo, "/sim0/step_info", lambda m: rec["info"].setdefault(
         key(m.header.stamp), [m.episode_id, m.step]), rel)
-    node.create_subscription(PoseStamped, "/sim0/goal", lambda m: rec.__setitem__(
+    listen(PoseStamped, "/sim0/goal", lambda m: rec.__setitem__(
         "goal", [m.pose.position.x, m.pose.position.y]), latched)
     def on_weights(m):
         rec["weights"][str(m.version)] = base64.b64encode(bytes(m.payload)).decode()
-    node.create_subscription(PolicyWeights, "/sim0/policy/weights", on_weights, latched)
+    listen(PolicyWeights, "/sim0/policy/weights", on_weights, latched)
     img_pub = node.create_publisher(Image, "/sim0/depth/image", 10)
     cmd_pub = node.create_publisher(TwistStamped, "/sim0/cmd_vel", 10)
     info_pub = node.create_publisher(StepInfo, "/sim0/step_info", 50)
     sent = {"images": 0, "commands": 0, "infos": 0}
-    t0 = time.monotonic()
+    t0 = None  # when the trainer was started
     def inject():
-        if time.monotonic() - t0 > inject_s:
+        if t0 is None or time.monotonic() - t0 > inject_s:
             return
         n = sum(sent.values())
         bad = Image(height=32, width=32, encoding="32FC1", step=7, data=b"abc")  # step and size wrong
@@ -223,10 +228,48 @@ PROBE = textwrap.dedent(
         for k in sent:
             sent[k] += 1
     node.create_timer(0.1, inject)
-    print("probe ready", flush=True)  # the test starts the stack only after this line
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+
+    # Who must be matched (node names): publishers heard by each subscription, subscribers reached by
+    # each of the probe's publishers. A count is only trusted once the graph names every expected node
+    # (the probe's own endpoints match each other too, so it is compared with the graph's count).
+    heard = {"/sim0/depth/image": {"sim_node"}, "/sim0/odom": {"sim_node"}, "/sim0/cmd_vel": {"policy_node"},
+             "/sim0/step_info": {"sim_node"}, "/sim0/goal": {"sim_node"},
+             "/sim0/policy/weights": {"trainer_node"}}
+    reached = {img_pub: ("/sim0/depth/image", {"policy_node", "trainer_node"}),
+               cmd_pub: ("/sim0/cmd_vel", {"sim_node", "trainer_node"}),
+               info_pub: ("/sim0/step_info", {"trainer_node"})}
+    def unmatched():
+        left = []
+        for topic, names in heard.items():
+            graph = node.get_publishers_info_by_topic(topic)
+            if not names <= {i.node_name for i in graph} or subs[topic].get_publisher_count() < len(graph):
+                left.append("<- " + topic)
+        for pub, (topic, names) in reached.items():
+            graph = node.get_subscriptions_info_by_topic(topic)
+            if not names <= {i.node_name for i in graph} or pub.get_subscription_count() < len(graph):
+                left.append("-> " + topic)
+        return left
+    deadline = time.monotonic() + 120.0
+    while (left := unmatched()) and not stop:
+        if time.monotonic() > deadline:
+            sys.exit(f"probe: not matched within 120 s: {left}")
+        rclpy.spin_once(node, timeout_sec=0.05)
+    settle = time.monotonic() + 0.5  # a writer matches its reader a moment after the reader reports it
+    while time.monotonic() < settle:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    start = node.create_client(Trigger, "/trainer_node/start")
+    while not start.wait_for_service(timeout_sec=0.5):
+        if time.monotonic() > deadline or stop:
+            sys.exit("probe: no /trainer_node/start service")
+    future = start.call_async(Trigger.Request())
+    rclpy.spin_until_future_complete(node, future, timeout_sec=30.0)
+    if not (future.done() and future.result().success):
+        sys.exit(f"probe: /trainer_node/start failed: {future.result()}")
+    t0 = time.monotonic()
+    print("probe started the trainer", flush=True)
     while not stop:
         rclpy.spin_once(node, timeout_sec=0.05)
     rec["sent"] = sent
@@ -250,25 +293,6 @@ def _test_stack_yaml(repo_root: Path, out: Path, **overrides) -> Path:
 LEARNER_YAML = "ros_ws/src/dacsac_trainer/config/ros_test_learner.yaml"
 
 
-def _wait_for_probe(probe: subprocess.Popen, timeout_s: float = 60.0) -> None:
-    """Block until PROBE prints its ready line: its subscriptions exist before any stack node starts, so
-    it sees every command from the first one (on a loaded machine its rclpy import can take longer than
-    a 3-episode stack run)."""
-    seen: list[str] = []
-    ready = threading.Event()
-
-    def read() -> None:
-        for line in probe.stdout:
-            seen.append(line)
-            if line.strip() == "probe ready":
-                ready.set()
-                return
-
-    threading.Thread(target=read, daemon=True).start()
-    if not ready.wait(timeout_s):
-        raise AssertionError(f"the probe did not start within {timeout_s} s: {''.join(seen)[-2000:]}")
-
-
 def _probed_run(repo_root: Path, tmp_path: Path, ros_env: dict[str, str], inject_s: float,
                 trainer_parameters: dict, stack_overrides: dict, learner_yaml: Path | None = None,
                 **options):
@@ -283,14 +307,14 @@ def _probed_run(repo_root: Path, tmp_path: Path, ros_env: dict[str, str], inject
     probe_out = tmp_path / "probe.json"
     probe = subprocess.Popen([sys.executable, "-c", PROBE, str(probe_out), str(inject_s)], env=ros_env,
                              text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                             start_new_session=True)
+                             start_new_session=True)  # it starts the trainer once it hears the stack
     try:
-        _wait_for_probe(probe)
+        options.setdefault("max_wall_s", 240.0)  # the trainer waits for the probe's start call
         opts = config.StackOptions(config_path=cfg, world="env1", num_sims=1, out_dir=out,
                                    train_config=str(learner_yaml or repo_root / LEARNER_YAML),
                                    report=False, progress=False,
                                    domain_id=int(ros_env["ROS_DOMAIN_ID"]), discovery="LOCALHOST", **options)
-        opts.trainer_parameters = trainer_parameters
+        opts.trainer_parameters = {**trainer_parameters, "wait_for_start": True}
         result = supervise.run_stack(opts)
     finally:
         os.killpg(probe.pid, signal.SIGINT)
@@ -311,6 +335,7 @@ def test_trainer_node_trains_over_three_processes_and_survives_bad_input(
     policy_log = (out / "logs" / "policy0.log").read_text()
     assert result.returncode == 0, f"{result.reason}\n{trainer_log[-3000:]}"
     assert result.exit_codes["trainer"] == 0
+    assert "start called after" in trainer_log  # wait_for_start held the first reset for the probe
     summary = json.loads((out / "trainer_summary.json").read_text())
 
     # The weight version rises with every episode (each one ends with updates in this config).

@@ -13,6 +13,7 @@
   <depend>sensor_msgs</depend>
   <depend>nav_msgs</depend>
   <depend>geometry_msgs</depend>
+  <depend>std_srvs</depend>
   <depend>dacsac_interfaces</depend>
   <depend>uav_sim</depend>
   <depend>dacsac_policy</depend>

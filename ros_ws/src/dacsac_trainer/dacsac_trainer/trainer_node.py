@@ -80,6 +80,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image
+from std_srvs.srv import Trigger
 
 from dacsac_trainer.assembler import FinishedEpisode, StepRecord
 from dacsac_trainer.runlog import EVAL_CSV, RunLog
@@ -138,6 +139,10 @@ PARAMETERS: ParameterTable = {
     "wait_for_policy_s": (20.0, "before the first reset, wait this long for each policy node to report "
                           "loaded weights on /diagnostics (0 = do not wait)", float_range(0.0, 3600.0),
                           True),
+    "wait_for_start": (False, "before the first reset, wait for a call of the std_srvs/Trigger service "
+                       "~/start: an operator's go, or an observer (a recorder, a test probe) that must see "
+                       "the run from its first step calls it once it hears every topic; time_budget_s "
+                       "counts from that call", {}, True),
     "episode_flush_s": (5.0, "finish an episode without its missing pieces this long after its last step (s)",
                         float_range(0.01, 3600.0), False),
     "reset_timeout": (10.0, "a reset call without an answer after this long is a failed attempt (s)",
@@ -254,6 +259,8 @@ class TrainerNode(Node):
         self.episode_log: list[dict[str, Any]] = []  # this process's episodes, for trainer_summary.json
         self.updates = 0
         self.started = time.monotonic()
+        # time_budget_s counts from here, or from the ~/start call when wait_for_start holds the run
+        self.go_time: float | None = None if self.p["wait_for_start"] else self.started
 
         self.settings = SessionSettings(max_range_m=float(self.learner.max_range_m))
         self._apply_settings()
@@ -267,6 +274,7 @@ class TrainerNode(Node):
             self.links.append(self._make_link(session))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
+        self.create_service(Trigger, "~/start", self._on_start)
         # Episode ends, finished updates and reset answers wake the loop at once through the executor's
         # create_task (thread-safe, and unlike a guard condition served by EventsExecutor too); the timer
         # is a fallback for time-outs: every wait at an episode boundary is simulator time lost.
@@ -406,6 +414,17 @@ class TrainerNode(Node):
                         except ValueError:
                             link.policy_version = None
 
+    def _on_start(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """~/start: lets the first resets go (wait_for_start); a later call changes nothing."""
+        if self.go_time is None:
+            self.go_time = time.monotonic()
+            self.get_logger().info(f"start called after {self.go_time - self.started:.1f} s: first resets go")
+            response.success, response.message = True, "started"
+            self._request_tick()
+        else:
+            response.success, response.message = True, "already running"
+        return response
+
     # ----------------------------------------------------------------------------- main loop
     def _request_tick(self) -> None:
         """Run ``_tick`` on the executor's thread as soon as it is free (callable from any thread)."""
@@ -466,6 +485,10 @@ class TrainerNode(Node):
             return
         if not link.reset_client.service_is_ready():
             self._warn(f"wait_{link.ns}", f"[{link.label}] waiting for the reset service")
+            return
+        if self.go_time is None:
+            self._warn("wait_start", f"waiting for a call of {self.get_fully_qualified_name()}/start "
+                       "(parameter wait_for_start) before the first reset")
             return
         wait = float(self.p["wait_for_policy_s"])
         if wait > 0 and link.policy_version is None and now - self.started < wait:
@@ -605,7 +628,7 @@ class TrainerNode(Node):
             self.stop_reason = self._held_reason
             return True
         limit = float(self.p["time_budget_s"])
-        if limit > 0 and time.monotonic() - self.started >= limit:
+        if limit > 0 and self.go_time is not None and time.monotonic() - self.go_time >= limit:
             self.stop_reason = f"time budget {limit:.0f} s reached"
             return True
         if (self.episodes_started if starting else self.episodes_done) >= self.budget:

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from dacsac_trainer.bags.recorder import RECORDER_PREFIX
+from dacsac_trainer.bags.types import RECORDED_BEFORE_START, WRITER_SETTLE_S
 from dacsac_trainer.bags.writer import COMPRESSIONS
 from dacsac_trainer.launcher.config import ProcessSpec, load_stack_yaml, sim_parameters_from_train_config
 from dacsac_trainer.launcher.supervise import Supervisor, child_environment
@@ -69,8 +70,10 @@ def recorder_spec(
     max_file_mb: float = 0.0,
     compression: str = "none",
     weights: str = "marker",
+    start_service: str = "",
 ) -> ProcessSpec:
-    """The ``bag_recorder`` process (``ros-train --record`` and ``collect``)."""
+    """The ``bag_recorder`` process (``ros-train --record`` and ``collect``). ``start_service``: a
+    std_srvs/Trigger it calls once it hears every simulator (a trainer_node with wait_for_start)."""
     return ProcessSpec(
         "recorder",
         "dacsac_trainer",
@@ -81,14 +84,12 @@ def recorder_spec(
             "max_file_bytes": int(max_file_mb * 1e6),
             "compression": compression,
             "weights": weights,
+            "start_service": start_service,
         },
         stop_grace_s=20.0,
     )
 
 
-WRITER_SETTLE_S = 1.0  # s after the recorder's last match before the first reset (see main)
-# Topics (per namespace) whose publishers the recorder must have matched before anything is driven.
-RECORDED_BEFORE_START = ("depth/image", "odom", "step_info", "goal", "cmd_vel")
 
 
 class Collector:
@@ -408,9 +409,7 @@ def main(args: argparse.Namespace) -> int:
             if time.monotonic() > deadline or stop["sig"] or recorder.poll() is not None:
                 raise RuntimeError("the recorder did not match the publishers of " + ", ".join(missing))
             executor.spin_once(timeout_sec=0.05)
-        # The matched event is the recorder's (reader) side; each simulator's writer matches the same
-        # discovery exchange a little later and sends to the recorder only from then on (a bag once
-        # missed the first 4 steps, about 40 ms). Give the writers that moment before driving.
+        # The matched event is the recorder's (reader) side; give the writers their moment (types.py).
         settle = time.monotonic() + WRITER_SETTLE_S
         while time.monotonic() < settle:
             executor.spin_once(timeout_sec=0.05)

@@ -33,11 +33,14 @@ from pathlib import Path
 from typing import Any
 
 from dacsac_trainer.bags.types import (
+    RECORDED_BEFORE_START,
     WEIGHTS_MARKER_PREFIX,
     WEIGHTS_TYPE,
+    WRITER_SETTLE_S,
     TopicSpec,
     bag_qos,
     default_topics,
+    ns_prefix,
     ros_type_name,
     typestore,
 )
@@ -58,6 +61,10 @@ class RecordOptions:
     max_file_bytes: int = 0  # 0 = one file
     compression: str = "none"
     weights: str = "marker"
+    # std_srvs/Trigger to call once every simulator topic (RECORDED_BEFORE_START) and policy/weights has a
+    # matched publisher, WRITER_SETTLE_S later: ``ros-train --record`` holds its trainer (wait_for_start)
+    # until then, so the bag has every episode from its first step
+    start_service: str = ""
     chunk_interval_s: float = 1.0
     queue_depth: int = 1000
 
@@ -117,6 +124,14 @@ class Recorder:
         self.errors: dict[str, str] = {}
         self.matched: dict[str, int] = {}  # topic -> publishers matched, as last reported
         self.closed = False
+        self._start: dict[str, Any] = {"state": "off" if not opts.start_service else "waiting"}
+        if opts.start_service:
+            from std_srvs.srv import Trigger
+
+            topics = (*RECORDED_BEFORE_START, "policy/weights")
+            need = [ns_prefix(ns) + t for ns in opts.namespaces for t in topics]
+            client = node.create_client(Trigger, opts.start_service)
+            self._start.update(client=client, request=Trigger.Request, need=need)
         for name, spec in self.specs.items():
             self._subscribe(name, spec)
         self.timer = node.create_timer(1.0, self._tick)
@@ -178,6 +193,25 @@ class Recorder:
             self.matched = matched
             if self.on_event is not None:
                 self.on_event({"event": "matched", "publishers": dict(matched)})
+        if self._start["state"] != "off":
+            self._call_start(matched)
+
+    def _call_start(self, matched: dict[str, int]) -> None:
+        """Call ``start_service`` once everything in ``need`` is matched and has settled."""
+        st, now = self._start, time.monotonic()
+        if st["state"] == "waiting":
+            if not all(matched.get(t, 0) >= 1 for t in st["need"]):
+                st.pop("since", None)
+            elif now - st.setdefault("since", now) >= WRITER_SETTLE_S and st["client"].service_is_ready():
+                st["future"], st["state"] = st["client"].call_async(st["request"]()), "called"
+        elif st["state"] == "called" and st["future"].done():
+            st["state"] = "done"
+            try:
+                answer = st["future"].result()
+                text = f"success={answer.success} {answer.message}"
+            except Exception as exc:  # the service went away mid-call
+                text = f"failed: {exc}"
+            self.log(f"bag_recorder: every simulator topic matched; called {self.opts.start_service}: {text}")
 
     def _all_best_effort(self, topic: str) -> bool:
         _, _, reliability_t = self._qos_types
@@ -287,6 +321,8 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "compression": ("none", "none | zstd (MCAP chunk compression)"),
     "weights": ("marker", "marker (policy/weights without payload) | full"),
     "chunk_interval": (1.0, "write a chunk and flush at least this often (s)"),
+    "start_service": ("", "std_srvs/Trigger to call once every simulator topic has a matched publisher "
+                      "(a trainer_node with wait_for_start; empty = none)"),
 }
 
 
@@ -308,6 +344,7 @@ def options_from_node(node: Any) -> RecordOptions:
         compression=str(p["compression"]),
         weights=str(p["weights"]),
         chunk_interval_s=float(p["chunk_interval"]),
+        start_service=str(p["start_service"]),
     )
 
 

@@ -38,6 +38,13 @@ NS_TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec("policy/weights", "dacsac_interfaces/msg/PolicyWeights", "latched"),
 )
 GLOBAL_TOPICS: tuple[TopicSpec, ...] = (TopicSpec("/clock", "rosgraph_msgs/msg/Clock", "default"),)
+# Topics (per namespace) whose publishers a recorder must have matched before a driver makes the simulator
+# step: what is published before the match is not in the bag (discovery is slow on a busy host).
+RECORDED_BEFORE_START = ("depth/image", "odom", "step_info", "goal", "cmd_vel")
+# s between the recorder's (reader's) match and the first step: each publisher (writer) matches in the
+# same discovery exchange a little later and sends to the recorder only from then on (a bag once missed
+# the first 4 steps, about 40 ms)
+WRITER_SETTLE_S = 1.0
 WEIGHTS_TYPE = "dacsac_interfaces/msg/PolicyWeights"
 WEIGHTS_MARKER_PREFIX = "omitted:"  # format of a recorded weights marker: payload left out
 

@@ -20,7 +20,13 @@ import shutil
 import sys
 from pathlib import Path
 
-from dacsac_trainer.launcher.config import DISCOVERY_RANGES, build_specs, find_executable, options_from_args
+from dacsac_trainer.launcher.config import (
+    DISCOVERY_RANGES,
+    TRAINER_START_SERVICE,
+    build_specs,
+    find_executable,
+    options_from_args,
+)
 from dacsac_trainer.launcher.report import write_report
 from dacsac_trainer.launcher.supervise import run_stack
 
@@ -72,7 +78,12 @@ def main(args: argparse.Namespace) -> int:
 
             if Path(args.record).exists():
                 raise FileNotFoundError(f"--record {args.record} exists already; not overwriting")
-            specs.insert(0, recorder_spec(Path(args.record), opts.namespaces))
+            # The trainer makes no reset before the recorder hears every simulator: the bag starts at the
+            # first step of the first episode (what is published before a match is lost).
+            specs.insert(0, recorder_spec(Path(args.record), opts.namespaces,
+                                          start_service=TRAINER_START_SERVICE))
+            trainer = next(s for s in specs if s.role == "trainer")
+            trainer.parameters["wait_for_start"] = True
         for spec in specs:
             find_executable(spec.package, spec.executable)
     except FileNotFoundError as exc:

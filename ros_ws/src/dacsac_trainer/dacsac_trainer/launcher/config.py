@@ -51,6 +51,9 @@ def format_param(value: Any) -> str:
     return str(value)
 
 
+TRAINER_START_SERVICE = "/trainer_node/start"  # trainer_node's ~/start (wait_for_start), as launched here
+
+
 @dataclass
 class ProcessSpec:
     """One node process: ``<exe> --ros-args -r __ns:=<ns> -r __node:=<name> --params-file ... -p ...``."""
