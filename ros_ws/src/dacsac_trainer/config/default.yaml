@@ -47,6 +47,7 @@ learning:
   warmup_steps: 1000          # random actions first (data acquisition stage) [paper IV.D]
   min_buffer: 256             # transitions before the first update
   max_updates_per_episode: null
+  lr_after_pass: 1.0          # learning rates x this from the first passing evaluation on (1 = unchanged)
 augment:
   random_shift: false         # DrQ random shift, candidate for holding success [trial]
   pad: 2

@@ -93,13 +93,17 @@ class LearningConfig:
     """delayed: no updates during an episode; at its end N = steps x update_ratio updates and a new
     weight version [paper]. False = update every step (ablation), update_ratio updates per step.
     warmup_steps: random actions for the first steps (data acquisition stage [paper]).
-    min_buffer: transitions needed before the first update (>= batch size)."""
+    min_buffer: transitions needed before the first update (>= batch size).
+    lr_after_pass: from the first periodic evaluation that passes (eval.target_success) on, the actor,
+    critic and temperature learning rates are multiplied by this factor, once (1.0 = unchanged): training
+    on after a pass fine-tunes a flying policy rather than moving it as fast as it learned."""
 
     delayed: bool = True
     update_ratio: float = 0.5
     warmup_steps: int = 1000
     min_buffer: int = 256
     max_updates_per_episode: int | None = None
+    lr_after_pass: float = 1.0
 
 
 @dataclass
@@ -184,6 +188,8 @@ class TrainConfig:
             raise ConfigError("buffer.depth_dtype must be 'uint8' or 'float16'")
         if self.learning.update_ratio < 0:
             raise ConfigError("learning.update_ratio must be >= 0")
+        if not 0.0 < self.learning.lr_after_pass <= 1.0:
+            raise ConfigError("learning.lr_after_pass must be in (0, 1]")
         if self.sac.batch_size < 1:
             raise ConfigError("sac.batch_size must be >= 1")
         if not 1 <= self.sac.n_step <= 100:

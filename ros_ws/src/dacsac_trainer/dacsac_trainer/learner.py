@@ -106,6 +106,8 @@ class Learner:
         self.episodes = 0
         self._credit = 0.0  # fractional updates carried between episodes / steps
         self._current: list[Any] = []
+        self.lr_scale = 1.0  # learning.lr_after_pass once an evaluation passed (note_evaluation)
+        self._applied_lr_scale = 1.0  # what the optimizers run with (set before the next updates)
 
     @classmethod
     def from_env(cls, env: Any, config: TrainConfig, seed: int | None = None) -> Learner:
@@ -268,6 +270,8 @@ class Learner:
         if n == 0:
             return stats
         t0 = time.perf_counter()
+        if self.lr_scale != self._applied_lr_scale:
+            self._apply_lr_scale()
         sums: dict[str, float] = {}
         counts: dict[str, int] = {}
         for _ in range(n):
@@ -281,6 +285,21 @@ class Learner:
         stats.seconds = time.perf_counter() - t0
         stats.losses = {k: sums[k] / counts[k] for k in sums}
         return stats
+
+    def note_evaluation(self, passed: bool) -> bool:
+        """A periodic evaluation's verdict: the first pass sets ``lr_scale`` to learning.lr_after_pass
+        (applied before the next updates, on whichever thread runs them). True when this call changed it."""
+        factor = float(self.config.learning.lr_after_pass)
+        if not passed or factor == 1.0 or self.lr_scale == factor:
+            return False
+        self.lr_scale = factor
+        return True
+
+    def _apply_lr_scale(self) -> None:
+        for opt, base in self.agent.optimizers().values():
+            for group in opt.param_groups:
+                group["lr"] = base * self.lr_scale
+        self._applied_lr_scale = self.lr_scale
 
     # weights and state -------------------------------------------------------------------------
     def actor_weights(self) -> tuple[int, bytes]:
@@ -311,6 +330,7 @@ class Learner:
                 "episodes": self.episodes,
                 "credit": self._credit,
                 "seed": self.seed,
+                "lr_scale": self.lr_scale,
             },
             "rng": {"torch": self.gen.get_state(), "numpy": self.rng.bit_generator.state},
             "buffers": self.pool.state_dict() if include_buffers else None,
@@ -324,6 +344,8 @@ class Learner:
         self.version, self.total_steps = int(c["version"]), int(c["total_steps"])
         self.total_updates, self.episodes = int(c["total_updates"]), int(c["episodes"])
         self._credit = float(c["credit"])
+        self.lr_scale = float(c.get("lr_scale", 1.0))  # checkpoints before lr_after_pass: unchanged
+        self._apply_lr_scale()  # the loaded optimizer states carry the lr they were saved with
         self.gen.set_state(d["rng"]["torch"])
         self.rng.bit_generator.state = d["rng"]["numpy"]
         if d.get("buffers") is not None:

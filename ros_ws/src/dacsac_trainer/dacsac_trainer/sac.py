@@ -121,6 +121,11 @@ class Agent:
             if hasattr(layer, "gamma")
         }
 
+    def optimizers(self) -> dict[str, tuple[torch.optim.Optimizer, float]]:
+        """Every optimizer with its configured learning rate (Learner.scale_learning_rates)."""
+        sac = self.cfg.sac
+        return {"critic": (self.critic_opt, sac.critic_lr), "actor": (self.actor_opt, sac.actor_lr)}
+
     def base_state_dict(self) -> dict[str, Any]:
         return {
             "critic": self.critic.state_dict(),
@@ -247,6 +252,9 @@ class SAC(Agent):
             "entropy": float(-logp.detach().mean()),
             "alpha_loss": float(alpha_loss.detach()),
         }
+
+    def optimizers(self) -> dict[str, tuple[torch.optim.Optimizer, float]]:
+        return {**super().optimizers(), "alpha": (self.alpha_opt, self.cfg.sac.alpha_lr)}
 
     def state_dict(self) -> dict[str, Any]:
         d = self.base_state_dict()

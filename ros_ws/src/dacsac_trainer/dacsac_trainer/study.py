@@ -34,6 +34,7 @@ from dacsac_trainer.runlog import smooth
 
 DEFAULT_ARMS = "dac-sac,ebp,sac-no-attention,no-delay,td3,discrete"
 SMOOTH_WINDOW = 20
+REFERENCE_ARM = "dac-sac"  # the arm every other one is compared with (the paper's "DAC-SAC above" shares)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -111,9 +112,25 @@ def read_run(d: Path) -> dict[str, Any] | None:
         rewards = [float(r["reward"]) for r in csv.DictReader(fh)]
     meta = json.loads((d / "study_run.json").read_text()) if (d / "study_run.json").is_file() else {}
     curve = smooth(rewards, SMOOTH_WINDOW)
+    # the paper's growth-rate figure: slope of a least-squares line through reward against episode
+    slope = float(np.polyfit(np.arange(len(rewards)), rewards, 1)[0]) if len(rewards) > 1 else float("nan")
     return {"success_rate": float(block["success_rate"]), "mean_reward": float(block["mean_reward"]),
             "rounds": int(block["rounds"]), "peak_reward": float(curve.max()) if len(curve) else float("nan"),
-            "curve": curve.tolist(), "train_s": meta.get("train_s")}
+            "reward_slope": slope, "curve": curve.tolist(), "rewards": rewards,
+            "train_s": meta.get("train_s")}
+
+
+def share_above(ours: list[list[float]], theirs: list[list[float]]) -> float | None:
+    """Share of episodes in which the seed-mean reward of ``ours`` is above that of ``theirs`` (the
+    paper's "higher in about 60 % of the cases", Figs 15-16); None without runs on either side."""
+    if not ours or not theirs:
+        return None
+    n = min(min(len(r) for r in ours), min(len(r) for r in theirs))
+    if n == 0:
+        return None
+    a = np.mean([r[:n] for r in ours], axis=0)
+    b = np.mean([r[:n] for r in theirs], axis=0)
+    return float(np.mean(a > b))
 
 
 def _stats(values: list[float]) -> dict[str, float | None]:
@@ -137,15 +154,22 @@ def summarize(out: Path, worlds: list[tuple[str, str | None]], arms: list[str], 
                 "success": _stats([r["success_rate"] for r in done]),
                 "peak_reward": _stats([r["peak_reward"] for r in done]),
                 "eval_mean_reward": _stats([r["mean_reward"] for r in done]),
+                "reward_slope": _stats([r["reward_slope"] for r in done]),
                 "train_s": _stats([r["train_s"] for r in done if r["train_s"] is not None]),
                 "curves": [r["curve"] for r in done],
+                "rewards": [r["rewards"] for r in done],
             }
+        if REFERENCE_ARM in rows:
+            for arm, r in rows.items():
+                r["reference_above"] = None if arm == REFERENCE_ARM else share_above(
+                    rows[REFERENCE_ARM]["rewards"], r["rewards"])
         table["worlds"][label] = rows
         try:
             plot_curves(label, rows, out / f"reward_curves_{label}.png")
         except Exception as exc:  # the table stands without the plot
             print(f"study: no reward curve plot for {label}: {exc}", file=sys.stderr)
-    slim = {**table, "worlds": {w: {a: {k: v for k, v in r.items() if k != "curves"} for a, r in rows.items()}
+    slim = {**table, "worlds": {w: {a: {k: v for k, v in r.items() if k not in ("curves", "rewards")}
+                                    for a, r in rows.items()}
                                for w, rows in table["worlds"].items()}}
     (out / "study.json").write_text(json.dumps(slim, indent=2) + "\n")
     (out / "study.md").write_text(to_markdown(slim))
@@ -158,14 +182,20 @@ def to_markdown(table: dict[str, Any]) -> str:
 
     lines = [f"Equal budget: {table['episodes']} training episodes per run, {table['seeds']} seeds; success "
              "= last.pt, deterministic rounds; peak reward = highest 20-episode moving average of the "
-             "training reward.", ""]
+             "training reward; slope = least-squares reward gain per episode; "
+             f"{REFERENCE_ARM} above = share of episodes in which {REFERENCE_ARM}'s seed-mean reward is "
+             "higher than the arm's.", ""]
     for label, rows in table["worlds"].items():
         lines += [f"### {label}", "", "| arm | runs | success mean | std | worst | peak reward mean | std | "
-                  "worst | train min (mean) |", "|---|---|---|---|---|---|---|---|---|"]
+                  f"worst | slope mean | {REFERENCE_ARM} above | train min (mean) |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
         for arm, r in rows.items():
             s, p, t = r["success"], r["peak_reward"], r["train_s"]
+            slope = r.get("reward_slope", {}).get("mean")
+            above = r.get("reference_above")
             lines.append(f"| {arm} | {r['runs']} | {f(s['mean'])} | {f(s['std'])} | {f(s['worst'])} | "
-                         f"{f(p['mean'], 1)} | {f(p['std'], 1)} | {f(p['worst'], 1)} | "
+                         f"{f(p['mean'], 1)} | {f(p['std'], 1)} | {f(p['worst'], 1)} | {f(slope, 3)} | "
+                         f"{'-' if above is None else f'{above:.0%}'} | "
                          f"{f(t['mean'] / 60 if t['mean'] else None, 1)} |")
         lines.append("")
     return "\n".join(lines)

@@ -266,3 +266,38 @@ def test_config_extends_another_file(tmp_path):
     assert shipped.eval.stop_after_passes == 1
     assert shipped.sac == dataclasses.replace(load_config().sac, n_step=3)
     assert shipped.network == load_config().network and shipped.buffer == load_config().buffer
+
+
+def _learning_rates(learner: Learner) -> dict[str, float]:
+    return {name: opt.param_groups[0]["lr"] for name, (opt, _base) in learner.agent.optimizers().items()}
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+def test_learning_rates_drop_once_from_the_first_passing_evaluation(small_config, algo):
+    """learning.lr_after_pass: a failing evaluation changes nothing; the first pass scales every
+    optimizer's rate before the next updates (not while some run); later passes and a resume keep it."""
+    cfg = small_config.with_overrides({"algo": algo, "learning": {"lr_after_pass": 0.1}})
+    env = ToyCorridor()
+    learner = Learner.from_env(env, cfg)
+    base = _learning_rates(learner)
+    assert set(base) == ({"critic", "actor", "alpha"} if algo == "sac" else {"critic", "actor"})
+    assert base["critic"] == cfg.sac.critic_lr and base["actor"] == cfg.sac.actor_lr
+    _fill(learner, env, 8)
+    assert not learner.note_evaluation(False) and _learning_rates(learner) == base
+    assert learner.note_evaluation(True) and learner.lr_scale == 0.1
+    assert _learning_rates(learner) == base  # nothing moves until the next batch of updates
+    _fill(learner, env, 1, seed=40)
+    assert _learning_rates(learner) == pytest.approx({k: v * 0.1 for k, v in base.items()})
+    assert not learner.note_evaluation(True) and not learner.note_evaluation(False)  # once, latched
+    assert learner.lr_scale == 0.1
+
+    resumed = Learner.from_env(env, cfg)
+    resumed.load_state_dict(learner.state_dict(include_buffers=False))
+    assert resumed.lr_scale == 0.1
+    assert _learning_rates(resumed) == pytest.approx({k: v * 0.1 for k, v in base.items()})
+
+    plain = Learner.from_env(env, small_config)  # the default 1.0: a pass changes nothing
+    assert not plain.note_evaluation(True) and plain.lr_scale == 1.0
+    for bad in (0.0, 1.5):
+        with pytest.raises(ConfigError, match="lr_after_pass"):
+            small_config.with_overrides({"learning": {"lr_after_pass": bad}})
