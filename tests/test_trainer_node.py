@@ -328,7 +328,10 @@ def test_trainer_node_trains_over_three_processes_and_survives_bad_input(
 ) -> None:
     """sim_node + policy_node + trainer_node as processes: 4 short episodes while a probe injects junk."""
     out = tmp_path / "run"
-    result, probe_out, probe_log = _probed_run(repo_root, tmp_path, ros_env, 1e9, {"wait_for_policy_s": 30.0},
+    # warn_period_s 0: every warning is logged (a throttled key could hide the junk's own line behind an
+    # earlier one, e.g. the tail of the simulator's own episode 0 flown while the trainer waited to start)
+    result, probe_out, probe_log = _probed_run(repo_root, tmp_path, ros_env, 1e9,
+                                               {"wait_for_policy_s": 30.0, "warn_period_s": 0.0},
                                                {"/**/policy_node": {"deterministic": True}}, episodes=4)
     trainer_log = (out / "logs" / "trainer.log").read_text()
     sim_log = (out / "logs" / "sim0.log").read_text()
