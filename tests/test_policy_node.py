@@ -481,7 +481,8 @@ def test_best_effort_driver_camera_info_and_stale_odometry(ros, tmp_path: Path) 
         client.spin_for(0.1)
     got = [m for k in keys for m in client.answers(k)]
     assert got and all(is_zero(m) for m in got), "the narrow camera was flown"
-    assert int(diag_values(client)["fov_refused"]) >= 1
+    # the count arrives with the next diagnostics message (every 0.2 s), not with the commands
+    client.spin_until(lambda: int(diag_values(client).get("fov_refused", 0)) >= 1, 5, "fov_refused count")
     assert node.alive(), node.output()
 
 
