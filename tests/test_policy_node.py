@@ -469,7 +469,13 @@ def test_best_effort_driver_camera_info_and_stale_odometry(ros, tmp_path: Path) 
     client.spin_for(0.2)
     late = client.cmds[n:]
     assert late and all(is_zero(m) for m in late), "commands kept coming without odometry"
-    client.spin_until(lambda: int(diag_values(client).get("stale_odom", 0)) > 0, 5, "stale odometry count")
+    # stale_odom counts frames answered zero for it; best effort may drop big frames on a busy host
+    # (then the watchdog sends the zeros, uncounted), so frames keep coming until one is counted
+    deadline = time.monotonic() + 10
+    while int(diag_values(client).get("stale_odom", 0)) == 0:
+        assert time.monotonic() < deadline, "no frame was counted as stale_odom: " + node.output()
+        frame(time.time_ns(), odom=False)
+        client.spin_for(0.1)
 
     # a camera narrower than training (70 deg) is refused: zero velocity and an ERROR diagnostic
     info_pub.publish(_camera_info(640, 480, 70.0, time.time_ns()))
