@@ -122,7 +122,7 @@ class Agent:
         }
 
     def optimizers(self) -> dict[str, tuple[torch.optim.Optimizer, float]]:
-        """Every optimizer with its configured learning rate (Learner.scale_learning_rates)."""
+        """Every optimizer with its configured learning rate (Learner._apply_lr_scale scales them)."""
         sac = self.cfg.sac
         return {"critic": (self.critic_opt, sac.critic_lr), "actor": (self.actor_opt, sac.actor_lr)}
 

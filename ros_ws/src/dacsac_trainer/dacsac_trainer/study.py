@@ -191,7 +191,7 @@ def to_markdown(table: dict[str, Any]) -> str:
                   "|---|---|---|---|---|---|---|---|---|---|---|"]
         for arm, r in rows.items():
             s, p, t = r["success"], r["peak_reward"], r["train_s"]
-            slope = r.get("reward_slope", {}).get("mean")
+            slope = r["reward_slope"]["mean"]
             above = r.get("reference_above")
             lines.append(f"| {arm} | {r['runs']} | {f(s['mean'])} | {f(s['std'])} | {f(s['worst'])} | "
                          f"{f(p['mean'], 1)} | {f(p['std'], 1)} | {f(p['worst'], 1)} | {f(slope, 3)} | "

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from dacsac_trainer.bags.recorder import RECORDER_PREFIX
-from dacsac_trainer.bags.types import RECORDED_BEFORE_START, WRITER_SETTLE_S
+from dacsac_trainer.bags.types import WRITER_SETTLE_S, unmatched
 from dacsac_trainer.bags.writer import COMPRESSIONS
 from dacsac_trainer.launcher.config import ProcessSpec, load_stack_yaml, sim_parameters_from_train_config
 from dacsac_trainer.launcher.supervise import Supervisor, child_environment
@@ -88,8 +88,6 @@ def recorder_spec(
         },
         stop_grace_s=20.0,
     )
-
-
 
 
 class Collector:
@@ -154,8 +152,7 @@ class Collector:
 
     def unrecorded(self, matched: dict[str, int]) -> list[str]:
         """Topics the recorder has not matched a publisher on yet (``matched``: its last event)."""
-        need = [f"/{ns}/{t}" for ns in self.sims for t in RECORDED_BEFORE_START]
-        return [t for t in need if matched.get(t, 0) < 1]
+        return unmatched(matched, list(self.sims))
 
     def start_next(self, d: SimDriver) -> None:
         if self.started >= self.episodes:

@@ -33,16 +33,15 @@ from pathlib import Path
 from typing import Any
 
 from dacsac_trainer.bags.types import (
-    RECORDED_BEFORE_START,
     WEIGHTS_MARKER_PREFIX,
     WEIGHTS_TYPE,
     WRITER_SETTLE_S,
     TopicSpec,
     bag_qos,
     default_topics,
-    ns_prefix,
     ros_type_name,
     typestore,
+    unmatched,
 )
 from dacsac_trainer.bags.writer import COMPRESSIONS, BagWriter
 
@@ -124,14 +123,15 @@ class Recorder:
         self.errors: dict[str, str] = {}
         self.matched: dict[str, int] = {}  # topic -> publishers matched, as last reported
         self.closed = False
-        self._start: dict[str, Any] = {"state": "off" if not opts.start_service else "waiting"}
+        # start_service: its client, since when everything is matched, the call in flight, and done
+        self._start_client: Any = None
+        self._matched_since: float | None = None
+        self._start_future: Any = None
+        self._start_done = not opts.start_service
         if opts.start_service:
             from std_srvs.srv import Trigger
 
-            topics = (*RECORDED_BEFORE_START, "policy/weights")
-            need = [ns_prefix(ns) + t for ns in opts.namespaces for t in topics]
-            client = node.create_client(Trigger, opts.start_service)
-            self._start.update(client=client, request=Trigger.Request, need=need)
+            self._start_client = node.create_client(Trigger, opts.start_service)
         for name, spec in self.specs.items():
             self._subscribe(name, spec)
         self.timer = node.create_timer(1.0, self._tick)
@@ -193,21 +193,24 @@ class Recorder:
             self.matched = matched
             if self.on_event is not None:
                 self.on_event({"event": "matched", "publishers": dict(matched)})
-        if self._start["state"] != "off":
+        if not self._start_done:
             self._call_start(matched)
 
     def _call_start(self, matched: dict[str, int]) -> None:
-        """Call ``start_service`` once everything in ``need`` is matched and has settled."""
-        st, now = self._start, time.monotonic()
-        if st["state"] == "waiting":
-            if not all(matched.get(t, 0) >= 1 for t in st["need"]):
-                st.pop("since", None)
-            elif now - st.setdefault("since", now) >= WRITER_SETTLE_S and st["client"].service_is_ready():
-                st["future"], st["state"] = st["client"].call_async(st["request"]()), "called"
-        elif st["state"] == "called" and st["future"].done():
-            st["state"] = "done"
+        """Call ``start_service`` WRITER_SETTLE_S after every simulator topic and policy/weights has a
+        matched publisher; log its answer."""
+        if self._start_future is None:
+            now = time.monotonic()
+            if unmatched(matched, self.opts.namespaces, ("policy/weights",)):
+                self._matched_since = None
+            elif self._matched_since is None:
+                self._matched_since = now
+            elif now - self._matched_since >= WRITER_SETTLE_S and self._start_client.service_is_ready():
+                self._start_future = self._start_client.call_async(self._start_client.srv_type.Request())
+        elif self._start_future.done():
+            self._start_done = True
             try:
-                answer = st["future"].result()
+                answer = self._start_future.result()
                 text = f"success={answer.success} {answer.message}"
             except Exception as exc:  # the service went away mid-call
                 text = f"failed: {exc}"

@@ -54,6 +54,14 @@ def ns_prefix(ns: str) -> str:
     return f"/{ns}/" if ns else "/"
 
 
+def unmatched(matched: dict[str, int], namespaces: list[str] | tuple[str, ...], extra: tuple[str, ...] = ()
+              ) -> list[str]:
+    """The RECORDED_BEFORE_START topics (and ``extra``) of these namespaces on which ``matched`` (a
+    recorder's publisher count per absolute topic) shows no publisher yet."""
+    need = [ns_prefix(ns) + t for ns in namespaces for t in (*RECORDED_BEFORE_START, *extra)]
+    return [t for t in need if matched.get(t, 0) < 1]
+
+
 def default_topics(namespaces: list[str] | tuple[str, ...]) -> list[TopicSpec]:
     """The absolute topics recorded for these simulator namespaces ("" = the root namespace)."""
     out = [
