@@ -5,6 +5,9 @@ Reports the success rate delta = S / T (eq. 9), the outcome breakdown (arrived, 
 max_steps = timeout, height_overrun), the mean reward and, when uav_sim.topview is available, a
 top view with every trajectory. ``--suite paper`` runs the layout of the paper's Tables III
 (env1, env2 12345), IV (env2 orders 53412, 45231, 23145, 32541 with the eq. 10 average) and V (env3).
+``--suite generated`` flies ``--worlds`` seeded random worlds (uav_sim.generator) that training never
+draws (seeds from ``--world-seed``, see GENERATED_WORLD_SEED) and adds a summary over them: mean
+success, its spread, the worst world and how many worlds reach 0.9.
 Writes results.json and results.md to ``--out`` (and ``--json PATH`` if given).
 """
 
@@ -38,6 +41,34 @@ PAPER_SUITE: list[tuple[str, str, str | None]] = [  # (table, world, order)
     ("V", "env3", None),
 ]
 
+# ``dacsac train --world random`` draws world seed ``seed * 1_000_003 + episode``: below 10**12 for every
+# training seed < 999_997 and episode < 10**6, so worlds from this base are never trained on.
+GENERATED_WORLD_SEED = 1_000_000_000_000
+GENERATED_PASS = 0.9  # a generated world "passes" at this success rate (summary only)
+
+
+def generated_plan(worlds: int, first_seed: int) -> list[tuple[str, str, str | None]]:
+    """(table, world, order) rows for ``worlds`` generated worlds random:<first_seed + i>."""
+    if worlds < 1:
+        raise ValueError(f"--worlds must be >= 1, got {worlds}")
+    return [("gen", f"random:{first_seed + i}", None) for i in range(worlds)]
+
+
+def summarize_generated(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """Success over the generated worlds: mean, standard deviation, worst world, count >= 0.9."""
+    rates = [e["average_success_rate"] for e in results if e.get("table") == "gen"]
+    if not rates:
+        return {}
+    worst = min((e for e in results if e.get("table") == "gen"), key=lambda e: e["average_success_rate"])
+    return {
+        "worlds": len(rates),
+        "mean_success_rate": float(np.mean(rates)),
+        "std_success_rate": float(np.std(rates)),
+        "worst_world": worst["world"],
+        "worst_success_rate": float(worst["average_success_rate"]),
+        f"worlds_at_or_above_{GENERATED_PASS}": int(sum(r >= GENERATED_PASS for r in rates)),
+    }
+
 
 def fly(policy: Policy, env: Any, rounds: int, seed: int) -> dict[str, Any]:
     """``rounds`` deterministic episodes, seeds seed .. seed + rounds - 1."""
@@ -70,7 +101,7 @@ def evaluate_world(
     for i, t in enumerate(rounds):
         res = fly(policy, env, t, seed + 1_000_000 * (i + 1))
         blocks.append(res)
-    label = f"{world}" + (f"_{order}" if order else "")
+    label = f"{world}".replace(":", "_") + (f"_{order}" if order else "")
     entry: dict[str, Any] = {
         "world": world,
         "order": order,
@@ -114,6 +145,14 @@ def to_markdown(report: dict[str, Any]) -> str:
             f"| {e.get('table', '')} | {e['world']} | {e['order'] or ''} | average (eq. 10) | "
             f"{e['average_success_rate']:.4f} | | | | | |"
         )
+    gen = report.get("generated")
+    if gen:
+        lines += [
+            "", f"Generated worlds: {gen['worlds']}, mean success {gen['mean_success_rate']:.3f} "
+            f"(std {gen['std_success_rate']:.3f}), worst {gen['worst_world']} at "
+            f"{gen['worst_success_rate']:.3f}, {gen[f'worlds_at_or_above_{GENERATED_PASS}']} at or above "
+            f"{GENERATED_PASS}.",
+        ]  # fmt: skip
     for e in report["results"]:
         if "topview" in e:
             lines += ["", f"![{e['world']} {e['order'] or ''}]({Path(e['topview']).name})"]
@@ -125,7 +164,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--world", default="env1", help="world name or YAML (default env1)")
     parser.add_argument("--order", default=None, help="obstacle order, e.g. 12345")
     parser.add_argument("--rounds", type=int, nargs="+", default=[100, 200, 500], help="round counts T")
-    parser.add_argument("--suite", choices=["paper"], help="run the paper's Tables III-V layout")
+    parser.add_argument(
+        "--suite", choices=["paper", "generated"],
+        help="paper: the paper's Tables III-V layout; generated: --worlds never-trained random worlds",
+    )  # fmt: skip
+    parser.add_argument(
+        "--worlds", type=int, default=20, help="generated worlds for --suite generated (default 20)"
+    )
+    parser.add_argument(
+        "--world-seed", type=int, default=GENERATED_WORLD_SEED,
+        help=f"first generated world seed (default {GENERATED_WORLD_SEED}: never drawn by training)",
+    )  # fmt: skip
     parser.add_argument("--seed", type=int, default=20_000, help="first round seed (default 20000)")
     parser.add_argument("--out", type=Path, default=Path("runs/eval"), help="output directory")
     parser.add_argument("--json", type=Path, help="also write the JSON report here")
@@ -184,7 +233,16 @@ def main(args: argparse.Namespace) -> int:
     if args.noise is not None:
         cfg = cfg.with_overrides({"env": {**cfg.env, "depth_noise": args.noise}})
     args.out.mkdir(parents=True, exist_ok=True)
-    plan = PAPER_SUITE if args.suite == "paper" else [("", args.world, args.order)]
+    if args.suite == "paper":
+        plan = PAPER_SUITE
+    elif args.suite == "generated":
+        try:
+            plan = generated_plan(args.worlds, args.world_seed)
+        except ValueError as exc:
+            print(f"error: {exc}")
+            return 1
+    else:
+        plan = [("", args.world, args.order)]
     results = []
     for table, world, order in plan:
         entry = evaluate_world(policy, cfg, world, order, list(args.rounds), args.seed, args.out)
@@ -198,6 +256,13 @@ def main(args: argparse.Namespace) -> int:
         print(f"{table:>3} {world:>6} {order or '':>5} average (eq. 10) {entry['average_success_rate']:.4f}")
     report = {"checkpoint": str(args.checkpoint), "weights_version": policy.version,
               "depth_noise": args.noise or {}, "invalid_depth": args.invalid_depth, "results": results}
+    if args.suite == "generated":
+        report["generated"] = summarize_generated(results)
+        g = report["generated"]
+        print(
+            f"generated: {g['worlds']} worlds, mean success {g['mean_success_rate']:.3f} "
+            f"(std {g['std_success_rate']:.3f}), worst {g['worst_world']} {g['worst_success_rate']:.3f}"
+        )
     text = json.dumps(report, indent=2)
     (args.out / "results.json").write_text(text + "\n")
     (args.out / "results.md").write_text(to_markdown(report))

@@ -51,6 +51,36 @@ def test_train_then_eval_write_their_outputs(tmp_path, small_yaml):
     assert all(sum(b["outcomes"].values()) == b["rounds"] for b in blocks)
     assert "success rate" in (ev_out / "results.md").read_text()
 
+    gen_out = tmp_path / "gen"
+    gargs = _parse(evaluate, [str(out / "last.pt"), "--suite", "generated", "--worlds", "2",
+                              "--world-seed", "7", "--rounds", "2", "--out", str(gen_out)])
+    assert evaluate.main(gargs) == 0
+    report = json.loads((gen_out / "results.json").read_text())
+    assert [e["world"] for e in report["results"]] == ["random:7", "random:8"]
+    rates = [e["average_success_rate"] for e in report["results"]]
+    gen = report["generated"]
+    assert gen["worlds"] == 2 and gen["mean_success_rate"] == pytest.approx(np.mean(rates))
+    assert gen["worst_success_rate"] == min(rates)
+    assert "Generated worlds: 2" in (gen_out / "results.md").read_text()
+    assert not any(":" in p.name for p in gen_out.iterdir())
+
+
+def test_generated_suite_summary_and_seeds():
+    """The summary reads the worst world and the count at 0.9; seeds never overlap training's."""
+    results = [{"table": "gen", "world": f"random:{i}", "average_success_rate": r}
+               for i, r in enumerate([1.0, 0.85, 0.95, 0.5])]
+    results.append({"table": "V", "world": "env3", "average_success_rate": 0.0})
+    gen = evaluate.summarize_generated(results)
+    assert gen["worlds"] == 4 and gen["worst_world"] == "random:3" and gen["worst_success_rate"] == 0.5
+    assert gen["mean_success_rate"] == pytest.approx(0.825) and gen["worlds_at_or_above_0.9"] == 2
+    assert evaluate.summarize_generated(results[-1:]) == {}
+    plan = evaluate.generated_plan(20, evaluate.GENERATED_WORLD_SEED)
+    seeds = [int(w.split(":")[1]) for _, w, _ in plan]
+    trained = {seed * 1_000_003 + ep for seed in (0, 1, 2, 999_996) for ep in (0, 999_999)}
+    assert len(set(seeds)) == 20 and min(seeds) > max(trained)
+    with pytest.raises(ValueError, match="--worlds"):
+        evaluate.generated_plan(0, 1)
+
 
 class _Pilot:
     """A hand-written policy with Policy's ``act``: steer onto the goal bearing, or fly straight on."""
