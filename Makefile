@@ -55,8 +55,11 @@ lint: setup
 	bash -n docker/*.sh scripts/*.sh
 	if command -v shellcheck >/dev/null; then shellcheck docker/*.sh scripts/*.sh; fi
 
+# pytest-xdist: one worker per core, a test file per worker at a time (module fixtures start once);
+# tests/domains.py gives each worker its own ROS domains. TEST_WORKERS=0 runs the suite serially.
+TEST_WORKERS ?= 2
 test: lint
-	$(WITH_ENV) python -m pytest $(PYTEST_ARGS)
+	$(WITH_ENV) python -m pytest -n $(TEST_WORKERS) --dist loadfile $(PYTEST_ARGS)
 
 constraints:
 	(echo "# Exact versions of every dependency, from 'pip freeze' of a working .venv (Python 3.11, CPU)."; \

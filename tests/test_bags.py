@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from domains import fresh_domain_id
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "ros_ws" / "src" / "dacsac_trainer" / "config"
@@ -40,7 +41,7 @@ def _dacsac(
 ) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-m", "dacsac_trainer.cli", *args],
-        env=env or _env(0),
+        env=env or _env(fresh_domain_id()),
         text=True,
         capture_output=True,
         timeout=timeout,
@@ -91,7 +92,7 @@ def collected(tmp_path_factory) -> Path:
         "0.1",
         "--seed",
         "3",
-        env=_env(60 + os.getpid() % 30),
+        env=_env(fresh_domain_id()),
     )
     assert res.returncode == 0, res.stderr[-3000:]
     return bag
@@ -206,7 +207,7 @@ def test_killed_recorder_bag_is_readable_and_reindexable(tmp_path: Path) -> None
     sys.path.insert(0, str(Path(__file__).parent))
     from node_procs import node_command
 
-    env = _env(60 + (os.getpid() + 7) % 30)
+    env = _env(fresh_domain_id())
     bag = tmp_path / "killed"
     logs = [open(tmp_path / f"{n}.log", "w") for n in ("rec", "sim", "pol")]  # noqa: SIM115
     ns = ["-r", "__ns:=/k"]
@@ -279,7 +280,7 @@ def test_ros_train_record_bag_holds_every_learned_episode_from_step_zero(tmp_pat
                   "--config", str(CONFIG / "ros_test.yaml"),
                   "--train-config", str(CONFIG / "ros_test_learner.yaml"),
                   "--no-report", "--no-progress", "--max-wall-s", "150",
-                  env=_env(60 + (os.getpid() + 7) % 30), timeout=200)
+                  env=_env(fresh_domain_id()), timeout=200)
     assert res.returncode == 0, res.stderr[-3000:]
     recorder_log = (out / "logs" / "recorder.log").read_text()
     assert "called /trainer_node/start: success=True" in recorder_log, recorder_log[-2000:]

@@ -156,3 +156,22 @@ def test_env_sh_keeps_discovery_on_localhost() -> None:
     )
     out = subprocess.run(["bash", "-c", script], capture_output=True, text=True, timeout=60)
     assert out.stdout.strip().splitlines()[-1] == "LOCALHOST", out.stderr
+
+
+def test_xdist_workers_get_disjoint_ros_domains(monkeypatch: pytest.MonkeyPatch) -> None:
+    """tests/domains.py: each pytest-xdist worker draws from its own block of 1-100, wrapping inside it."""
+    import domains
+
+    seen = {}
+    for worker in ("gw0", "gw1"):
+        monkeypatch.setenv("PYTEST_XDIST_WORKER", worker)
+        monkeypatch.setenv("PYTEST_XDIST_WORKER_COUNT", "2")
+        seen[worker] = {domains.fresh_domain_id() for _ in range(120)}
+    assert seen["gw0"] == set(range(1, 51)) and seen["gw1"] == set(range(51, 101))
+    monkeypatch.delenv("PYTEST_XDIST_WORKER")
+    monkeypatch.delenv("PYTEST_XDIST_WORKER_COUNT")
+    assert {domains.fresh_domain_id() for _ in range(200)} == set(range(1, 101))
+    monkeypatch.setenv("PYTEST_XDIST_WORKER", "gw3")
+    monkeypatch.setenv("PYTEST_XDIST_WORKER_COUNT", "2")
+    with pytest.raises(RuntimeError, match="own ROS domain"):
+        domains.fresh_domain_id()
