@@ -41,8 +41,8 @@ PAPER_SUITE: list[tuple[str, str, str | None]] = [  # (table, world, order)
     ("V", "env3", None),
 ]
 
-# ``dacsac train --world random`` draws world seed ``seed * 1_000_003 + episode``: below 10**12 for every
-# training seed < 999_997 and episode < 10**6, so worlds from this base are never trained on.
+# ``dacsac train --world random`` draws world seed ``train.episode_seed(seed, episode)``: below 10**12 for
+# every training seed < 999_997 and episode < 10**6, so worlds from this base are never trained on.
 GENERATED_WORLD_SEED = 1_000_000_000_000
 GENERATED_PASS = 0.9  # a generated world "passes" at this success rate (summary only)
 
@@ -56,10 +56,11 @@ def generated_plan(worlds: int, first_seed: int) -> list[tuple[str, str, str | N
 
 def summarize_generated(results: list[dict[str, Any]]) -> dict[str, Any]:
     """Success over the generated worlds: mean, standard deviation, worst world, count >= 0.9."""
-    rates = [e["average_success_rate"] for e in results if e.get("table") == "gen"]
-    if not rates:
+    generated = [e for e in results if e.get("table") == "gen"]
+    if not generated:
         return {}
-    worst = min((e for e in results if e.get("table") == "gen"), key=lambda e: e["average_success_rate"])
+    rates = [e["average_success_rate"] for e in generated]
+    worst = min(generated, key=lambda e: e["average_success_rate"])
     return {
         "worlds": len(rates),
         "mean_success_rate": float(np.mean(rates)),

@@ -188,6 +188,12 @@ class HeldEvaluation:
         return self.stop_after_passes > 0 and self.passes >= self.stop_after_passes
 
 
+def episode_seed(seed: int, episode: int) -> int:
+    """The seed of training episode ``episode`` of a run with config seed ``seed``; a generated world of
+    that episode (``--world random``) is ``random:<this seed>``."""
+    return seed * 1_000_003 + episode
+
+
 class WorldCycle:
     """Per-episode world choice from a spec like ``env1``, ``env1,env2`` or ``env1,random``."""
 
@@ -203,8 +209,8 @@ class WorldCycle:
         if name == "random":
             from uav_sim.generator import generate_world
 
-            world = generate_world(self.seed * 1_000_003 + episode)
-            return f"random:{self.seed * 1_000_003 + episode}", {"world": world, "obstacle_order": None}
+            world_seed = episode_seed(self.seed, episode)
+            return f"random:{world_seed}", {"world": generate_world(world_seed), "obstacle_order": None}
         return name, {"world": name, "obstacle_order": self.order}
 
     def first(self) -> tuple[str | Any, str | None]:
@@ -319,7 +325,7 @@ def main(args: argparse.Namespace) -> int:
     for ep in bar:
         name, opts = worlds.options(ep)
         t0 = time.perf_counter()
-        res = run_episode(env, lambda o: learner.act(o), seed=cfg.seed * 1_000_003 + ep, options=opts)
+        res = run_episode(env, lambda o: learner.act(o), seed=episode_seed(cfg.seed, ep), options=opts)
         for t in res.transitions:
             learner.add_transition(t)
         stats = learner.end_episode(res.success)

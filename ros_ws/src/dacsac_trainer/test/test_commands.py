@@ -76,7 +76,7 @@ def test_generated_suite_summary_and_seeds():
     assert evaluate.summarize_generated(results[-1:]) == {}
     plan = evaluate.generated_plan(20, evaluate.GENERATED_WORLD_SEED)
     seeds = [int(w.split(":")[1]) for _, w, _ in plan]
-    trained = {seed * 1_000_003 + ep for seed in (0, 1, 2, 999_996) for ep in (0, 999_999)}
+    trained = {train.episode_seed(seed, ep) for seed in (0, 1, 2, 999_996) for ep in (0, 999_999)}
     assert len(set(seeds)) == 20 and min(seeds) > max(trained)
     with pytest.raises(ValueError, match="--worlds"):
         evaluate.generated_plan(0, 1)
