@@ -1,4 +1,5 @@
-"""ROS_DOMAIN_IDs for tests: every call gives the next id of this pytest process's own range.
+"""ROS_DOMAIN_IDs for tests: every call gives the next id of this pytest process's own range, and the
+environment a test's child ROS processes run with (ros_child_env).
 
 Ids stay in 1-100 (the range ROS 2 documents as safe on Linux: higher ids can reach the ephemeral
 port range). A serial run cycles through all 100; under pytest-xdist each worker (PYTEST_XDIST_WORKER
@@ -31,3 +32,12 @@ def fresh_domain_id() -> int:
     if block < 1 or index >= count:
         raise RuntimeError(f"cannot give xdist worker {index} of {count} its own ROS domain")
     return FIRST + index * block + next(_counter) % block
+
+
+def ros_child_env() -> dict[str, str]:
+    """Environment for child ROS processes: localhost discovery, a fresh domain id, unbuffered output."""
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = str(fresh_domain_id())
+    env["PYTHONUNBUFFERED"] = "1"
+    return env

@@ -6,7 +6,6 @@ checkpoint `dacsac eval` flies."""
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -17,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from domains import fresh_domain_id
+from domains import ros_child_env
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "ros_ws" / "src" / "dacsac_trainer" / "config"
@@ -25,15 +24,9 @@ ACTOR = REPO / "models" / "dacsac_env12_actor.safetensors"
 EPISODES = 3
 
 
-def _env(domain: int) -> dict[str, str]:
-    env = dict(os.environ)
-    env.update(
-        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-        ROS_DOMAIN_ID=str(domain),
-        PYTHONUNBUFFERED="1",
-        OMP_NUM_THREADS="1",
-    )
-    return env
+def _env() -> dict[str, str]:
+    """tests/domains.ros_child_env (a fresh domain) with one OpenMP thread per child process."""
+    return {**ros_child_env(), "OMP_NUM_THREADS": "1"}
 
 
 def _dacsac(
@@ -41,7 +34,7 @@ def _dacsac(
 ) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-m", "dacsac_trainer.cli", *args],
-        env=env or _env(fresh_domain_id()),
+        env=env or _env(),
         text=True,
         capture_output=True,
         timeout=timeout,
@@ -92,7 +85,7 @@ def collected(tmp_path_factory) -> Path:
         "0.1",
         "--seed",
         "3",
-        env=_env(fresh_domain_id()),
+        env=_env(),
     )
     assert res.returncode == 0, res.stderr[-3000:]
     return bag
@@ -207,7 +200,7 @@ def test_killed_recorder_bag_is_readable_and_reindexable(tmp_path: Path) -> None
     sys.path.insert(0, str(Path(__file__).parent))
     from node_procs import node_command
 
-    env = _env(fresh_domain_id())
+    env = _env()
     bag = tmp_path / "killed"
     logs = [open(tmp_path / f"{n}.log", "w") for n in ("rec", "sim", "pol")]  # noqa: SIM115
     ns = ["-r", "__ns:=/k"]
@@ -280,7 +273,7 @@ def test_ros_train_record_bag_holds_every_learned_episode_from_step_zero(tmp_pat
                   "--config", str(CONFIG / "ros_test.yaml"),
                   "--train-config", str(CONFIG / "ros_test_learner.yaml"),
                   "--no-report", "--no-progress", "--max-wall-s", "150",
-                  env=_env(fresh_domain_id()), timeout=200)
+                  env=_env(), timeout=200)
     assert res.returncode == 0, res.stderr[-3000:]
     recorder_log = (out / "logs" / "recorder.log").read_text()
     assert "called /trainer_node/start: success=True" in recorder_log, recorder_log[-2000:]
