@@ -39,6 +39,30 @@ def test_table_over_seeds_names_the_worst_and_the_slow(tmp_path):
     assert (tmp_path / "eval_curves.png").stat().st_size > 1000
 
 
+def test_held_is_judged_from_the_first_evaluation_at_target_on(tmp_path):
+    """A run that trained on after reaching 0.95: held when every later evaluation stays >= 0.90. A
+    cut-short evaluation never counts as reaching, and a run with nothing after its first good
+    evaluation is not judged."""
+    _fake_run(tmp_path, 0, 1.0, 600.0, [(10, 0.96, 5, True, False), (20, 0.98, 50, False, True),
+                                         (30, 0.92, 50, False, False), (40, 1.0, 50, False, True)])
+    _fake_run(tmp_path, 1, 0.99, 600.0, [(10, 0.96, 50, False, False), (20, 1.0, 50, False, True),
+                                          (30, 0.38, 50, False, False), (40, 0.96, 50, False, False)])
+    _fake_run(tmp_path, 2, 0.98, 300.0, [(10, 0.2, 4, True, False), (20, 0.98, 100, False, True)])
+    parser = argparse.ArgumentParser()
+    seeds.add_arguments(parser)
+    seeds.main(parser.parse_args(["--seeds", "0,1,2", "--out", str(tmp_path), "--summarize"]))
+    agg = json.loads((tmp_path / "seeds.json").read_text())
+    rows = {r["seed"]: r for r in agg["runs"]}
+    assert (rows[0]["reached_episode"], rows[0]["later_evaluations"], rows[0]["later_min"]) == (20, 2, 0.92)
+    assert rows[0]["held"] is True
+    assert (rows[1]["reached_episode"], rows[1]["later_min"], rows[1]["held"]) == (10, 0.38, False)
+    assert (rows[2]["reached_episode"], rows[2]["later_evaluations"], rows[2]["held"]) == (20, 0, None)
+    assert (agg["held_seeds"], agg["held_judged"], agg["later_min_worst"]) == (1, 2, 0.38)
+    table = (tmp_path / "seeds.md").read_text()
+    assert "| 20 | 2 (0.92) |" in table and "| 10 | 3 (0.38) |" in table
+    assert "Held (every evaluation after the first >= 0.95 stays >= 0.90): 1 of 2 seeds" in table
+
+
 def test_bad_seed_list_is_a_clear_error(tmp_path, capsys):
     parser = argparse.ArgumentParser()
     seeds.add_arguments(parser)

@@ -7,6 +7,10 @@ passed through, so the default is exactly ``make train``'s config), timed from p
 ``report.json`` and ``eval.csv`` and writes ``OUT/seeds.json``, ``OUT/seeds.md`` (one row per seed,
 then mean, standard deviation and worst seed) and ``OUT/eval_curves.png`` (periodic evaluation success
 against episode, one line per seed). ``--summarize`` only rebuilds the table from runs already there.
+
+For runs that train on after their pass (an ``eval.stop_after_passes: 0`` learner config), each row
+also says whether the result held: the first periodic evaluation at ``--target`` or better, and the
+lowest evaluation after it, against ``--held-floor`` (0.90).
 """
 
 from __future__ import annotations
@@ -35,6 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--target", type=float, default=0.95, help="success rate a seed must reach (0.95)")
     parser.add_argument("--max-minutes", type=float, default=10.0,
                         help="wall-clock limit a seed must meet, minutes (10; reported, not enforced)")
+    parser.add_argument("--held-floor", type=float, default=0.90,
+                        help="every evaluation after the first one at --target must stay at or above this "
+                             "for a run to count as held (0.90)")
     parser.add_argument("--summarize", action="store_true", help="only rebuild the table from OUT")
     parser.add_argument("ros_train_args", nargs=argparse.REMAINDER,
                         help="after --: more dacsac ros-train options, e.g. -- --num-sims 2")
@@ -81,7 +88,21 @@ def read_evaluations(run_dir: Path) -> list[dict[str, Any]]:
     return rows
 
 
-def seed_row(run_dir: Path, seed: int, target: float, max_s: float) -> dict[str, Any]:
+def held_after_reaching(evals: list[dict[str, Any]], target: float, floor: float) -> dict[str, Any]:
+    """Whether a run stayed good once it was good: the first periodic evaluation at ``target`` or
+    better, and every later one against ``floor``. An evaluation cut short (``rejected``) counts with
+    the rate of the rounds it flew, which reads low, so it can only count against holding."""
+    good = (i for i, e in enumerate(evals) if not e["rejected"] and e["success_rate"] >= target)
+    reached = next(good, None)
+    if reached is None:
+        return {"reached_episode": None, "later_evaluations": 0, "later_min": None, "held": None}
+    later = [e["success_rate"] for e in evals[reached + 1:]]
+    return {"reached_episode": evals[reached]["episode"], "later_evaluations": len(later),
+            "later_min": min(later) if later else None,
+            "held": (min(later) >= floor) if later else None}
+
+
+def seed_row(run_dir: Path, seed: int, target: float, max_s: float, floor: float = 0.90) -> dict[str, Any]:
     """One seed's figures from its run folder."""
     meta = _json(run_dir / "seed_run.json")
     report = _json(run_dir / "report.json")
@@ -104,12 +125,15 @@ def seed_row(run_dir: Path, seed: int, target: float, max_s: float) -> dict[str,
         "process_wall_s": wall,
         "returncode": meta.get("returncode"),
         "ok": bool(success is not None and success >= target and wall is not None and wall <= max_s),
+        **held_after_reaching(evals, target, floor),
         "evaluations": evals,
     }
 
 
-def summarize(out: Path, seeds: list[int], target: float, max_minutes: float) -> dict[str, Any]:
-    rows = [seed_row(out / f"seed{s}", s, target, max_minutes * 60.0) for s in seeds]
+def summarize(out: Path, seeds: list[int], target: float, max_minutes: float,
+              held_floor: float = 0.90) -> dict[str, Any]:
+    rows = [seed_row(out / f"seed{s}", s, target, max_minutes * 60.0, held_floor) for s in seeds]
+    judged = [r["held"] for r in rows if r["held"] is not None]
     rates = [r["success_rate"] for r in rows if r["success_rate"] is not None]
     walls = [r["process_wall_s"] for r in rows if r["process_wall_s"] is not None]
     agg = {
@@ -120,13 +144,16 @@ def summarize(out: Path, seeds: list[int], target: float, max_minutes: float) ->
         "wall_mean_s": statistics.fmean(walls) if walls else None,
         "wall_worst_s": max(walls) if walls else None,
         "all_ok": bool(rows) and all(r["ok"] for r in rows),
+        "held_floor": held_floor,
+        "held_seeds": sum(judged), "held_judged": len(judged),
+        "later_min_worst": min((r["later_min"] for r in rows if r["later_min"] is not None), default=None),
         "machine": {"cpu_count": os.cpu_count(), "load_average_at_summary": os.getloadavg()},
         "runs": rows,
     }
     (out / "seeds.json").write_text(json.dumps(agg, indent=2) + "\n")
     (out / "seeds.md").write_text(to_markdown(agg))
     try:
-        plot_curves(rows, out / "eval_curves.png", target)
+        plot_curves(rows, out / "eval_curves.png", target, held_floor if judged else None)
     except Exception as exc:  # the table stands without the plot
         print(f"ros-train-seeds: no eval_curves.png: {exc}", file=sys.stderr)
     return agg
@@ -137,23 +164,29 @@ def to_markdown(agg: dict[str, Any]) -> str:
         return "-" if v is None else f"{v:.2f}"
 
     lines = [f"| seed | success ({agg['runs'][0]['rounds'] if agg['runs'] else '?'} rounds) | evaluated | "
-             "episodes | first passing evaluation | stop | wall (min) | ok |",
-             "|---|---|---|---|---|---|---|---|"]
+             "episodes | first passing evaluation | stop | wall (min) | ok | "
+             f"first >= {agg['target_success']:.2f} | evaluations after it (min) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in agg["runs"]:
         wall = "-" if r["process_wall_s"] is None else f"{r['process_wall_s'] / 60:.1f}"
+        after = "-" if not r.get("later_evaluations") else f"{r['later_evaluations']} ({pct(r['later_min'])})"
         lines.append(f"| {r['seed']} | {pct(r['success_rate'])} | {r['evaluated']} | {r['episodes']} | "
                      f"{r['first_pass_episode'] or '-'} | {r['stop_reason'] or '-'} | {wall} | "
-                     f"{'yes' if r['ok'] else 'no'} |")
+                     f"{'yes' if r['ok'] else 'no'} | {r.get('reached_episode') or '-'} | {after} |")
     wall_mean = agg["wall_mean_s"] / 60 if agg["wall_mean_s"] else None
     wall_worst = agg["wall_worst_s"] / 60 if agg["wall_worst_s"] else None
     lines += ["", f"Success: mean {pct(agg['success_mean'])}, std {pct(agg['success_std'])}, worst seed "
               f"{pct(agg['success_worst'])}. Wall: mean {pct(wall_mean)} min, worst {pct(wall_worst)} min. "
               f"Every seed >= {agg['target_success']:.2f} within {agg['max_minutes']:.0f} min: "
               f"{'yes' if agg['all_ok'] else 'no'}."]
+    if agg.get("held_judged"):
+        lines.append(f"Held (every evaluation after the first >= {agg['target_success']:.2f} stays >= "
+                     f"{agg['held_floor']:.2f}): {agg['held_seeds']} of {agg['held_judged']} seeds that "
+                     f"trained on after it; lowest later evaluation {pct(agg['later_min_worst'])}.")
     return "\n".join(lines) + "\n"
 
 
-def plot_curves(rows: list[dict[str, Any]], path: Path, target: float) -> None:
+def plot_curves(rows: list[dict[str, Any]], path: Path, target: float, floor: float | None = None) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -174,6 +207,8 @@ def plot_curves(rows: list[dict[str, Any]], path: Path, target: float) -> None:
         if passed:
             ax.plot(*zip(*passed, strict=True), "o", color=line.get_color(), ms=6)
     ax.axhline(target, color="k", ls="--", lw=0.8, label=f"target {target:.2f}")
+    if floor is not None:
+        ax.axhline(floor, color="grey", ls=":", lw=0.8, label=f"held floor {floor:.2f}")
     ax.set_xlabel("training episode")
     ax.set_ylabel("periodic evaluation success (Env1)")
     ax.set_ylim(-0.02, 1.02)
@@ -206,7 +241,7 @@ def main(args: argparse.Namespace) -> int:
             print("ros-train-seeds: interrupted; no further seed is started", file=sys.stderr)
         finally:
             signal.signal(signal.SIGTERM, previous)
-    agg = summarize(args.out, seeds, args.target, args.max_minutes)
+    agg = summarize(args.out, seeds, args.target, args.max_minutes, args.held_floor)
     print(to_markdown(agg))
     if interrupted:
         return 130
