@@ -23,12 +23,13 @@ WS_INPUTS := $(wildcard ros_ws/src/*/package.xml ros_ws/src/*/setup.py ros_ws/sr
 setup: $(BUILD_STAMP)
 	@echo "setup: ready (source env.sh to use the workspace in your shell)"
 
-$(DEPS_STAMP): requirements/base.txt requirements/ros-build.txt requirements/constraints.txt
+$(DEPS_STAMP): requirements/base.txt requirements/ros-build.txt requirements/constraints.txt \
+		scripts/install_deps.py
 	@command -v $(PYTHON) >/dev/null || { echo "setup: $(PYTHON) not found; install Python 3.11" >&2; exit 1; }
 	@command -v cmake >/dev/null || { echo "setup: cmake not found; install CMake >= 3.8 (dacsac_interfaces)" >&2; exit 1; }
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -r requirements/base.txt -r requirements/ros-build.txt -c requirements/constraints.txt
+	$(PY) -m pip install --quiet -c requirements/constraints.txt uv
+	$(PY) scripts/install_deps.py --quiet -r requirements/base.txt -r requirements/ros-build.txt -c requirements/constraints.txt
 	$(PY) scripts/fix_ros_cmake_paths.py $(VENV)
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation $(foreach p,$(PKGS),-e ros_ws/src/$(p))
 	touch $@
