@@ -5,10 +5,13 @@
 
     .venv/bin/python scripts/install_deps.py -r requirements/base.txt -c requirements/constraints.txt
 
-uv (a pinned wheel in constraints.txt, installed into the venv with pip first) downloads and unpacks
-wheels in parallel and leaves bytecode to be compiled on first import; pip does both one package at a
-time, which made the pinned set (torch and about 290 other wheels) the slowest part of a clean setup.
-docs/benchmarks.md (test suite time) has both measured.
+uv (a pinned wheel in constraints.txt, installed into the venv with pip first) downloads, unpacks and
+compiles the wheels to bytecode in parallel; pip does it one package at a time, which made the pinned
+set (torch and about 290 other wheels) the slowest part of a clean setup. docs/benchmarks.md (test
+suite time) has both measured. Bytecode is compiled at install time, as pip does, because Python
+cannot be relied on to cache it later: with PYTHONDONTWRITEBYTECODE set (as on this project's
+machines) every process would compile torch's modules again at each import, which doubled the test
+suite's time.
 
 uv does not read pip's configuration, so the sources that pip is configured with on this machine are
 handed to it: every `find-links` location (pip.conf files and PIP_FIND_LINKS: a local wheel of
@@ -67,7 +70,7 @@ def existing_sources(entries: list[str]) -> list[str]:
 
 def uv_command(uv: str, requirements: list[str], constraints: list[str], extra: list[str]) -> list[str]:
     """The `uv pip install` command line for this interpreter, with pip's find-links and constraints."""
-    cmd = [uv, "pip", "install", "--python", sys.executable]
+    cmd = [uv, "pip", "install", "--compile-bytecode", "--python", sys.executable]
     for location in existing_sources(pip_config_values("find-links")):
         cmd += ["--find-links", location]
     for path in constraints + existing_sources(pip_config_values("constraint")):
