@@ -56,9 +56,11 @@ lint: setup
 	bash -n docker/*.sh scripts/*.sh
 	if command -v shellcheck >/dev/null; then shellcheck docker/*.sh scripts/*.sh; fi
 
-# pytest-xdist: one worker per core, a test file per worker at a time (module fixtures start once);
-# tests/domains.py gives each worker its own ROS domains. TEST_WORKERS=0 runs the suite serially.
-TEST_WORKERS ?= 2
+# pytest-xdist: a test file per worker at a time (module fixtures start once); tests/domains.py gives
+# each worker its own ROS domains. Three workers on two cores: the ROS tests wait on process start-up
+# and DDS discovery, which a third worker fills (docs/benchmarks.md, test suite time).
+# TEST_WORKERS=0 runs the suite serially.
+TEST_WORKERS ?= 3
 test: lint
 	$(WITH_ENV) python -m pytest -n $(TEST_WORKERS) --dist loadfile $(PYTEST_ARGS)
 
