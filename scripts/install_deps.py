@@ -17,7 +17,9 @@ uv does not read pip's configuration, so the sources that pip is configured with
 handed to it: every `find-links` location (pip.conf files and PIP_FIND_LINKS: a local wheel of
 torch's CPU build, for instance, which PyPI does not carry) and every constraints file pip would apply.
 Package indexes stay PyPI's (uv's default). If uv is missing or fails, the same install runs with pip,
-which reads its configuration itself.
+which reads its configuration itself; `--pip` or DACSAC_INSTALLER=pip in the environment (e.g.
+`DACSAC_INSTALLER=pip make setup`) uses pip from the start. Options this script does not know
+(--quiet, --dry-run, ...) go to the installer.
 """
 
 from __future__ import annotations
