@@ -93,3 +93,15 @@ def test_without_a_working_uv_the_same_install_runs_with_pip(uv_rc: int | None, 
     assert len(calls) == (1 if uv_rc is None else 2)
     note = capsys.readouterr().err
     assert ("uv is not in this environment" if uv_rc is None else "uv exited with 1") in note
+
+
+def test_dacsac_installer_pip_skips_uv(monkeypatch) -> None:
+    """DACSAC_INSTALLER=pip: pip from the start, uv never called even where it is installed."""
+    mod = _load()
+    calls: list[list[str]] = []
+    monkeypatch.setattr(mod.shutil, "which", lambda name, path=None: "/venv/bin/uv")
+    monkeypatch.setattr(mod.subprocess, "call", lambda cmd: calls.append(cmd) or 0)
+    monkeypatch.setenv("DACSAC_INSTALLER", "pip")
+    base = str(REPO_ROOT / "requirements" / "base.txt")
+    assert mod.main(["-r", base]) == 0
+    assert calls == [[sys.executable, "-m", "pip", "install", "-r", base]]
