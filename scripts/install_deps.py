@@ -70,26 +70,24 @@ def existing_sources(entries: list[str]) -> list[str]:
     return kept
 
 
+def file_args(requirements: list[str], constraints: list[str]) -> list[str]:
+    """``-c`` for each constraints file, then ``-r`` for each requirements file (pip and uv alike)."""
+    return [arg for path in constraints for arg in ("-c", path)] + \
+        [arg for path in requirements for arg in ("-r", path)]
+
+
 def uv_command(uv: str, requirements: list[str], constraints: list[str], extra: list[str]) -> list[str]:
     """The `uv pip install` command line for this interpreter, with pip's find-links and constraints."""
     cmd = [uv, "pip", "install", "--compile-bytecode", "--python", sys.executable]
     for location in existing_sources(pip_config_values("find-links")):
         cmd += ["--find-links", location]
-    for path in constraints + existing_sources(pip_config_values("constraint")):
-        cmd += ["-c", path]
-    for path in requirements:
-        cmd += ["-r", path]
-    return cmd + extra
+    pip_constraints = existing_sources(pip_config_values("constraint"))
+    return cmd + file_args(requirements, constraints + pip_constraints) + extra
 
 
 def pip_command(requirements: list[str], constraints: list[str], extra: list[str]) -> list[str]:
     """The same install with pip (which applies its own configuration)."""
-    cmd = [sys.executable, "-m", "pip", "install"]
-    for path in constraints:
-        cmd += ["-c", path]
-    for path in requirements:
-        cmd += ["-r", path]
-    return cmd + extra
+    return [sys.executable, "-m", "pip", "install", *file_args(requirements, constraints), *extra]
 
 
 def main(argv: list[str] | None = None) -> int:

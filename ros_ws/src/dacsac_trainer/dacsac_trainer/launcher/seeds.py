@@ -97,9 +97,9 @@ def held_after_reaching(evals: list[dict[str, Any]], target: float, floor: float
     if reached is None:
         return {"reached_episode": None, "later_evaluations": 0, "later_min": None, "held": None}
     later = [e["success_rate"] for e in evals[reached + 1:]]
+    lowest = min(later, default=None)
     return {"reached_episode": evals[reached]["episode"], "later_evaluations": len(later),
-            "later_min": min(later) if later else None,
-            "held": (min(later) >= floor) if later else None}
+            "later_min": lowest, "held": None if lowest is None else lowest >= floor}
 
 
 def seed_row(run_dir: Path, seed: int, target: float, max_s: float, floor: float = 0.90) -> dict[str, Any]:
