@@ -105,3 +105,27 @@ def test_dacsac_installer_pip_skips_uv(monkeypatch) -> None:
     base = str(REPO_ROOT / "requirements" / "base.txt")
     assert mod.main(["-r", base]) == 0
     assert calls == [[sys.executable, "-m", "pip", "install", "-r", base]]
+
+
+def test_cmake_path_fix_leaves_other_hard_links_alone(tmp_path: Path) -> None:
+    """scripts/fix_ros_cmake_paths.py rewrites a venv's CMake file without touching the installer's
+    cache: uv hard-links installed files to it, so the cached copy must keep the wheel's own paths."""
+    spec = importlib.util.spec_from_file_location("fix_ros_cmake_paths",
+                                                  REPO_ROOT / "scripts" / "fix_ros_cmake_paths.py")
+    fix = importlib.util.module_from_spec(spec)
+    assert spec.loader is not None
+    spec.loader.exec_module(fix)
+    original = f'set(_include "{fix.BUILD_NUMPY_INCLUDE};{fix.BUILD_PYTHON_INCLUDE}")\n'
+    cached = tmp_path / "cache" / "std_msgsExport.cmake"
+    cached.parent.mkdir()
+    cached.write_text(original)
+    installed = tmp_path / "venv" / "share" / "std_msgs" / "cmake" / "std_msgsExport.cmake"
+    installed.parent.mkdir(parents=True)
+    installed.hardlink_to(cached)
+    assert fix.rewrite(tmp_path / "venv") == 1
+    assert cached.read_text() == original
+    rewritten = installed.read_text()
+    assert fix.BUILD_NUMPY_INCLUDE not in rewritten and fix.BUILD_PYTHON_INCLUDE not in rewritten
+    assert installed.stat().st_mode == cached.stat().st_mode and installed.stat().st_nlink == 1
+    assert fix.rewrite(tmp_path / "venv") == 0  # idempotent
+    assert sorted(p.name for p in installed.parent.iterdir()) == [installed.name]
