@@ -231,16 +231,23 @@ def test_realtime_holds_commands_hovers_after_timeout_and_auto_resets(ros) -> No
     client.spin_for(0.4)
     assert len({m.step for m in infos if m.episode_id == episode}) > 5
     assert abs(x() - x0) < 0.05, "drone moved without a command"
-    # one command is held for command_timeout
+    # one command is held for command_timeout. With max_accel 4 m/s^2 one 0.05 s step reaches at most
+    # 0.2 m/s, so 1.0 m/s needs the command held for at least five steps. The test waits for it instead of
+    # reading the speed after a fixed wall-clock spin: on a loaded machine the command arrives late.
     fly = Twist()
     fly.linear.x = 2.0
-    cmd.publish(fly)
     x1 = x()
-    client.spin_for(0.4)
-    assert odoms[-1].twist.twist.linear.x > 1.5, "the command was not applied or not held"
-    assert x() > x1 + 0.3, "the held command did not keep the drone flying"
+    cmd.publish(fly)
+    n_before = len(odoms)
+
+    def peak() -> float:
+        return max((m.twist.twist.linear.x for m in odoms[n_before:]), default=0.0)
+
+    client.spin_until(lambda: peak() > 1.0, 5, "the held command")
     # then it times out: zero velocity
     client.spin_until(lambda: abs(odoms[-1].twist.twist.linear.x) < 0.05, 5, "hover after command_timeout")
+    assert peak() < 2.0 + 0.3, "the drone flew faster than commanded"
+    assert x() > x1 + 0.3, "the held command did not keep the drone flying"
     assert all(m.episode_id == episode for m in infos if stamp_ns(m.header.stamp) >= t_start)
     # the episode ends on max_steps and the next one starts by itself
     client.spin_until(lambda: any(m.episode_id > episode for m in infos), 15, "the automatic reset")
