@@ -48,6 +48,7 @@ learning:
   min_buffer: 256             # transitions before the first update
   max_updates_per_episode: null
   lr_after_pass: 1.0          # learning rates x this from the first passing evaluation on (1 = unchanged)
+  clone_after_pass: 0.0       # clone term on success-pool rows from the first passing evaluation on (0 = off)
 augment:
   random_shift: false         # DrQ random shift, candidate for holding success [trial]
   pad: 2

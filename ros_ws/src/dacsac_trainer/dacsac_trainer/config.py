@@ -96,7 +96,11 @@ class LearningConfig:
     min_buffer: transitions needed before the first update (>= batch size).
     lr_after_pass: from the first periodic evaluation that passes (eval.target_success) on, the actor,
     critic and temperature learning rates are multiplied by this factor, once (1.0 = unchanged): training
-    on after a pass fine-tunes a flying policy rather than moving it as fast as it learned."""
+    on after a pass fine-tunes a flying policy rather than moving it as fast as it learned.
+    clone_after_pass: from the first passing periodic evaluation on, the actor loss adds a clone term of
+    this weight on the batch rows from the success pool (self-imitation of the flights that arrived:
+    the squared distance of the actor's deterministic action to the stored one, in normalised units,
+    scaled as train-offline's TD3+BC term, bags/offline.py); 0 = off. Continuous SAC only."""
 
     delayed: bool = True
     update_ratio: float = 0.5
@@ -104,6 +108,7 @@ class LearningConfig:
     min_buffer: int = 256
     max_updates_per_episode: int | None = None
     lr_after_pass: float = 1.0
+    clone_after_pass: float = 0.0
 
 
 @dataclass
@@ -190,6 +195,10 @@ class TrainConfig:
             raise ConfigError("learning.update_ratio must be >= 0")
         if not 0.0 < self.learning.lr_after_pass <= 1.0:
             raise ConfigError("learning.lr_after_pass must be in (0, 1]")
+        if not 0.0 <= self.learning.clone_after_pass < float("inf"):
+            raise ConfigError("learning.clone_after_pass must be a finite number >= 0")
+        if self.learning.clone_after_pass > 0 and (self.algo != "sac" or self.action_mode != "continuous"):
+            raise ConfigError("learning.clone_after_pass needs algo 'sac' and action_mode 'continuous'")
         if self.sac.batch_size < 1:
             raise ConfigError("sac.batch_size must be >= 1")
         if not 1 <= self.sac.n_step <= 100:

@@ -108,6 +108,7 @@ class Learner:
         self._current: list[Any] = []
         self.lr_scale = 1.0  # learning.lr_after_pass once an evaluation passed (note_evaluation)
         self._applied_lr_scale = 1.0  # what the optimizers run with (set before the next updates)
+        self.clone_weight = 0.0  # learning.clone_after_pass once an evaluation passed (note_evaluation)
 
     @classmethod
     def from_env(cls, env: Any, config: TrainConfig, seed: int | None = None) -> Learner:
@@ -270,6 +271,8 @@ class Learner:
         if n == 0:
             return stats
         t0 = time.perf_counter()
+        if self.clone_weight > 0 and not getattr(self.agent, "uses_success_mask", False):
+            self._apply_clone_weight()
         if self.lr_scale != self._applied_lr_scale:
             self._apply_lr_scale()
         sums: dict[str, float] = {}
@@ -287,13 +290,39 @@ class Learner:
         return stats
 
     def note_evaluation(self, passed: bool) -> bool:
-        """A periodic evaluation's verdict: the first pass sets ``lr_scale`` to learning.lr_after_pass
-        (applied before the next updates, on whichever thread runs them). True when this call changed it."""
-        factor = float(self.config.learning.lr_after_pass)
-        if not passed or factor == 1.0 or self.lr_scale == factor:
+        """A periodic evaluation's verdict: the first pass sets ``lr_scale`` to learning.lr_after_pass and
+        ``clone_weight`` to learning.clone_after_pass (both applied before the next updates, on whichever
+        thread runs them). True when this call changed either."""
+        if not passed:
             return False
-        self.lr_scale = factor
-        return True
+        factor = float(self.config.learning.lr_after_pass)
+        clone = float(self.config.learning.clone_after_pass)
+        changed = False
+        if factor != 1.0 and self.lr_scale != factor:
+            self.lr_scale, changed = factor, True
+        if clone > 0 and self.clone_weight != clone:
+            self.clone_weight, changed = clone, True
+        return changed
+
+    def after_pass_summary(self) -> str:
+        """What a pass changed, for the logs: e.g. 'learning rates x 0.1, clone term 0.5 on success rows'."""
+        parts = []
+        if self.lr_scale != 1.0:
+            parts.append(f"learning rates x {self.lr_scale:g} (learning.lr_after_pass)")
+        if self.clone_weight > 0:
+            parts.append(f"clone term {self.clone_weight:g} on success-pool rows (learning.clone_after_pass)")
+        return ", ".join(parts) or "nothing"
+
+    def _apply_clone_weight(self) -> None:
+        """Swap the SAC agent for train-offline's clone-term SAC with the same state and a constant clone
+        weight ``clone_weight`` (the optimizer states come along, so the learning rates stay)."""
+        from dacsac_trainer.bags.offline import OfflineSAC  # deferred: bags.offline imports this module
+
+        agent = OfflineSAC(self.config, self.actor_config, self.gen)
+        agent.load_state_dict(self.agent.state_dict())
+        agent.bc_weight = self.clone_weight
+        agent.q_weight = self.config.offline.q_weight
+        self.agent = agent
 
     def _apply_lr_scale(self) -> None:
         for opt, base in self.agent.optimizers().values():
@@ -331,6 +360,7 @@ class Learner:
                 "credit": self._credit,
                 "seed": self.seed,
                 "lr_scale": self.lr_scale,
+                "clone_weight": self.clone_weight,
             },
             "rng": {"torch": self.gen.get_state(), "numpy": self.rng.bit_generator.state},
             "buffers": self.pool.state_dict() if include_buffers else None,
@@ -339,8 +369,11 @@ class Learner:
     def load_state_dict(self, d: dict[str, Any]) -> None:
         if d["actor_config"] != self.actor_config.to_dict():
             raise ValueError("checkpoint was made for a different actor config")
-        self.agent.load_state_dict(d["agent"])
         c = d["counters"]
+        self.clone_weight = float(c.get("clone_weight", 0.0))  # checkpoints before clone_after_pass: 0
+        if self.clone_weight > 0 and not getattr(self.agent, "uses_success_mask", False):
+            self._apply_clone_weight()  # so that the clone term's running |Q| scale loads too
+        self.agent.load_state_dict(d["agent"])
         self.version, self.total_steps = int(c["version"]), int(c["total_steps"])
         self.total_updates, self.episodes = int(c["total_updates"]), int(c["episodes"])
         self._credit = float(c["credit"])

@@ -340,8 +340,8 @@ def main(args: argparse.Namespace) -> int:
             log.record_evaluation(ev)
             held.record(ev)
             if learner.note_evaluation(bool(ev.get("passed"))):
-                print(f"dacsac train: evaluation passed at episode {ep + 1}; learning rates x "
-                      f"{learner.lr_scale:g} from now on (learning.lr_after_pass)", flush=True)
+                print(f"dacsac train: evaluation passed at episode {ep + 1}; from now on "
+                      f"{learner.after_pass_summary()}", flush=True)
             if ev.get("best"):
                 best = ev["score"]
         done = held.stop or ep + 1 == args.episodes

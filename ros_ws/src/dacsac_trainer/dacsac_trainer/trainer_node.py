@@ -641,8 +641,7 @@ class TrainerNode(Node):
         self.evaluations.append(ev)
         self.held.record(ev)
         if self.learner.note_evaluation(bool(ev.get("passed"))):  # applied before the next updates
-            self.get_logger().info(f"evaluation passed: learning rates x {self.learner.lr_scale:g} from now "
-                                   "on (learning.lr_after_pass)")
+            self.get_logger().info(f"evaluation passed: from now on {self.learner.after_pass_summary()}")
         if self.held.stop and not self._held_reason:  # latched: a later evaluation does not undo it
             self._held_reason = (f"{self.held.passes} evaluations in a row passed (>= "
                                  f"{self.learner.config.eval.target_success:.0%})")

@@ -1,5 +1,6 @@
 """Learner: delayed learning, routing, version, weights payload, SAC-Discrete, TD3, baselines."""
 
+import copy
 import dataclasses
 
 import numpy as np
@@ -301,3 +302,60 @@ def test_learning_rates_drop_once_from_the_first_passing_evaluation(small_config
     for bad in (0.0, 1.5):
         with pytest.raises(ConfigError, match="lr_after_pass"):
             small_config.with_overrides({"learning": {"lr_after_pass": bad}})
+
+
+def test_clone_term_on_success_rows_from_the_first_passing_evaluation(small_config):
+    """learning.clone_after_pass: before a pass the agent is plain SAC; the first pass swaps in the clone-term
+    SAC before the next updates, with the same networks. Its clone term moves the actor and nothing else,
+    only the success pool's rows carry it, and a resume keeps it."""
+    from dacsac_trainer.bags.offline import OfflineSAC
+
+    cfg = small_config.with_overrides({"learning": {"clone_after_pass": 0.5}})
+    env = ToyCorridor()
+    learner = Learner.from_env(env, cfg, seed=3)
+    _fill(learner, env, 8)
+    for i in range(400):  # both pools, so that a batch has success rows
+        if min(learner.pool.sizes().values()) > 0:
+            break
+        res = run_episode(env, lambda o: learner.act(o), seed=1000 + i)
+        learner.observe_episode(res.transitions, res.success)
+    assert min(learner.pool.sizes().values()) > 0, learner.pool.sizes()
+    assert not learner.note_evaluation(False) and learner.clone_weight == 0.0
+    assert "bc_mask" not in learner.sample_batch()
+    assert learner.note_evaluation(True) and learner.clone_weight == 0.5
+    assert type(learner.agent).__name__ == "SAC"  # nothing changes until the next batch of updates
+    assert "clone term 0.5" in learner.after_pass_summary()
+    before = _params(learner)
+    _fill(learner, env, 1, seed=77)
+    agent = learner.agent
+    assert isinstance(agent, OfflineSAC) and agent.bc_weight == 0.5 and agent.online_from is None
+    assert any(not torch.equal(a, b) for a, b in zip(before, _params(learner), strict=True))
+    batch = learner.sample_batch()
+    assert batch["bc_mask"].sum() == learner.pool.split(cfg.sac.batch_size)["success"] > 0
+    assert not learner.note_evaluation(True)  # once, latched
+
+    # the clone term acts on the actor alone: one update from the same state with and without it
+    state = learner.state_dict(include_buffers=False)
+    twins = []
+    for weight in (0.5, 0.0):
+        twin = Learner.from_env(env, cfg, seed=3)
+        twin.load_state_dict(copy.deepcopy(state))  # the optimizer moments would be shared otherwise
+        twin.agent.bc_weight = weight
+        stats = twin.agent.update({k: v.clone() for k, v in batch.items()})
+        twins.append((twin, stats))
+    (cloned, s_on), (plain, s_off) = twins
+    assert s_on["bc_loss"] > 0 and s_on["bc_weight"] == 0.5 and s_off["bc_weight"] == 0.0
+    for name in ("critic", "actor"):
+        same = all(torch.equal(a, b) for a, b in zip(getattr(cloned.agent, name).parameters(),
+                                                     getattr(plain.agent, name).parameters(), strict=True))
+        assert same == (name == "critic"), f"{name}: the clone term should move the actor only"
+
+    resumed = Learner.from_env(env, cfg, seed=3)
+    resumed.load_state_dict(learner.state_dict(include_buffers=False))
+    assert isinstance(resumed.agent, OfflineSAC) and resumed.clone_weight == 0.5
+    assert all(torch.equal(a, b) for a, b in zip(_params(resumed), _params(learner), strict=True))
+
+    wrong = ((-0.1, {}), (float("nan"), {}), (0.5, {"algo": "td3"}), (0.5, {"action_mode": "discrete"}))
+    for bad, extra in wrong:
+        with pytest.raises(ConfigError, match="clone_after_pass"):
+            small_config.with_overrides({"learning": {"clone_after_pass": bad}, **extra})
