@@ -374,12 +374,17 @@ def test_closed_loop_with_sim_node(ros, tmp_path: Path) -> None:
     rate = (len(infos) - n0) / (time.monotonic() - t0)
     print(f"lockstep sim_node + policy_node (32x32, tiny actor): {rate:.0f} steps/s")
     assert rate > 5.0
-    answered = {stamp_ns(m.header.stamp) for m in client.cmds}
-    first = min(answered)  # our cmd_vel subscription may have matched later than step_info
-    for info in infos[n0:]:
-        if info.step > 0 and stamp_ns(info.header.stamp) - period_ns > first:
-            # step k is the effect of the cmd_vel stamped with observation k - 1
-            assert stamp_ns(info.header.stamp) - period_ns in answered, f"step {info.step} without command"
+    first = min(stamp_ns(m.header.stamp) for m in client.cmds)  # cmd_vel may have matched after step_info
+    # step k is the effect of the cmd_vel stamped with observation k - 1. The two topics come from two
+    # writers with no order between them, so the last steps' commands may still be on their way to us.
+    needed = {stamp_ns(i.header.stamp) - period_ns: i.step for i in infos[n0:]
+              if i.step > 0 and stamp_ns(i.header.stamp) - period_ns > first}
+
+    def missing() -> list[int]:
+        answered = {stamp_ns(m.header.stamp) for m in client.cmds}
+        return sorted(step for key, step in needed.items() if key not in answered)
+
+    client.spin_until(lambda: not missing(), 5, "the cmd_vel behind every step (a step without command?)")
     assert any(m.episode_id > 0 for m in infos), "no automatic reset after max_steps"
     assert not any(is_zero(m) for m in client.cmds), "zero commands in a healthy loop"
     assert sim.alive() and policy.alive()
