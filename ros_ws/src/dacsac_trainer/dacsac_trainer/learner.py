@@ -271,8 +271,7 @@ class Learner:
         if n == 0:
             return stats
         t0 = time.perf_counter()
-        if self.clone_weight > 0 and not getattr(self.agent, "uses_success_mask", False):
-            self._apply_clone_weight()
+        self._apply_clone_weight()
         if self.lr_scale != self._applied_lr_scale:
             self._apply_lr_scale()
         sums: dict[str, float] = {}
@@ -314,8 +313,11 @@ class Learner:
         return ", ".join(parts) or "nothing"
 
     def _apply_clone_weight(self) -> None:
-        """Swap the SAC agent for train-offline's clone-term SAC with the same state and a constant clone
-        weight ``clone_weight`` (the optimizer states come along, so the learning rates stay)."""
+        """Once ``clone_weight`` > 0, swap the SAC agent for train-offline's clone-term SAC with the same
+        state and a constant clone weight ``clone_weight`` (the optimizer states come along, so the
+        learning rates stay). Nothing to do before a pass, or when the agent already has a clone term."""
+        if self.clone_weight <= 0 or getattr(self.agent, "uses_success_mask", False):
+            return
         from dacsac_trainer.bags.offline import OfflineSAC  # deferred: bags.offline imports this module
 
         agent = OfflineSAC(self.config, self.actor_config, self.gen)
@@ -371,8 +373,7 @@ class Learner:
             raise ValueError("checkpoint was made for a different actor config")
         c = d["counters"]
         self.clone_weight = float(c.get("clone_weight", 0.0))  # checkpoints before clone_after_pass: 0
-        if self.clone_weight > 0 and not getattr(self.agent, "uses_success_mask", False):
-            self._apply_clone_weight()  # so that the clone term's running |Q| scale loads too
+        self._apply_clone_weight()  # before the agent's state, so that the clone term's |Q| scale loads too
         self.agent.load_state_dict(d["agent"])
         self.version, self.total_steps = int(c["version"]), int(c["total_steps"])
         self.total_updates, self.episodes = int(c["total_updates"]), int(c["episodes"])
