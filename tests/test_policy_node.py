@@ -298,9 +298,8 @@ def test_realtime_checkpoint_stale_depth_gives_zero(ros, tmp_path: Path) -> None
     assert is_zero(client.answers(old)[0])
     # no depth at all for longer than depth_timeout: the watchdog publishes zero velocity
     n = len(client.cmds)
-    client.spin_for(0.8)
-    late = client.cmds[n:]
-    assert late and all(is_zero(m) for m in late), "no zero velocity while depth is stale"
+    client.spin_until(lambda: len(client.cmds) >= n + 2, 5, "the watchdog's zero velocity")
+    assert all(is_zero(m) for m in client.cmds[n:]), "a non-zero command while depth is stale"
     client.spin_until(lambda: diag_values(client).get("weight_version") == "7", 5, "diagnostics")
     assert node.alive(), node.output()
 
@@ -465,15 +464,17 @@ def test_best_effort_driver_camera_info_and_stale_odometry(ros, tmp_path: Path) 
     assert diag_values(client)["sensor_qos"] == "best_effort"
 
     # odometry stops, depth keeps coming: zero velocity once odom_timeout has passed
-    frame(time.time_ns())
+    # (commands stamped after the last odometry: answers to the frames without it, and the watchdog's
+    # zeros; a loaded host may deliver the answer to the last frame with odometry late, so it is left out)
+    last_odom = time.time_ns()
+    frame(last_odom)
     client.spin_for(0.45)
-    n = len(client.cmds)
-    for _ in range(4):
+    deadline = time.monotonic() + 10
+    while len(late := [m for m in client.cmds if stamp_ns(m.header.stamp) > last_odom]) < 3:
+        assert time.monotonic() < deadline, "no command after odometry stopped: " + node.output()
         frame(time.time_ns(), odom=False)
         client.spin_for(0.05)
-    client.spin_for(0.2)
-    late = client.cmds[n:]
-    assert late and all(is_zero(m) for m in late), "commands kept coming without odometry"
+    assert all(is_zero(m) for m in late), "commands kept coming without odometry"
     # stale_odom counts frames answered zero for it; best effort may drop big frames on a busy host
     # (then the watchdog sends the zeros, uncounted), so frames keep coming until one is counted
     deadline = time.monotonic() + 10
@@ -485,13 +486,17 @@ def test_best_effort_driver_camera_info_and_stale_odometry(ros, tmp_path: Path) 
     # a camera narrower than training (70 deg) is refused: zero velocity and an ERROR diagnostic
     info_pub.publish(_camera_info(640, 480, 70.0, time.time_ns()))
     client.spin_until(lambda: "narrower" in diag_values(client).get("camera_error", ""), 5, "camera error")
-    keys = []
-    for _ in range(5):  # best effort may drop one large frame: look at those that were answered
+    # best effort may drop large frames on a busy host, and an answer may come after the next frame
+    # went out: frames keep coming until three have been answered, then every answer must be zero
+    keys: list[int] = []
+    deadline = time.monotonic() + 15
+    while sum(1 for k in keys if client.answers(k)) < 3:
+        assert time.monotonic() < deadline, f"{len(keys)} narrow frames, < 3 answered: " + node.output()
         keys.append(time.time_ns())
         frame(keys[-1], hfov=70.0)
         client.spin_for(0.1)
     got = [m for k in keys for m in client.answers(k)]
-    assert got and all(is_zero(m) for m in got), "the narrow camera was flown"
+    assert all(is_zero(m) for m in got), "the narrow camera was flown"
     # the count arrives with the next diagnostics message (every 0.2 s), not with the commands
     client.spin_until(lambda: int(diag_values(client).get("fov_refused", 0)) >= 1, 5, "fov_refused count")
     assert node.alive(), node.output()

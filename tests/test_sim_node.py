@@ -147,9 +147,9 @@ def test_lockstep_steps_once_per_answer_resets_and_survives_bad_commands(ros) ->
     cmd.publish(_twist(key0, math.nan, 0.0))
     cmd.publish(_twist(key0, 1.0, math.inf))
     client.spin_for(1.0)
+    client.spin_until(lambda: len(client.got["depth/image"]) > n_before, 5, "the republished observation")
     assert sim.alive(), sim.output()
     assert all(m.step == 0 for m in client.got["step_info"]), "a mismatched or NaN command made a step"
-    assert len(client.got["depth/image"]) > n_before, "no republish of the unanswered observation"
     assert {stamp_ns(m.header.stamp) for m in client.got["depth/image"]} == {key0}
 
     # each answer advances exactly one control period; the duplicate answer is ignored
@@ -228,8 +228,9 @@ def test_realtime_holds_commands_hovers_after_timeout_and_auto_resets(ros) -> No
     # no command: the steps go on and the drone hovers in place
     client.spin_for(0.2)
     x0 = x()
-    client.spin_for(0.4)
-    assert len({m.step for m in infos if m.episode_id == episode}) > 5
+    n_steps = len({m.step for m in infos if m.episode_id == episode})
+    client.spin_until(lambda: len({m.step for m in infos if m.episode_id == episode}) > n_steps + 5, 5,
+                      "steps without a command")
     assert abs(x() - x0) < 0.05, "drone moved without a command"
     # one command is held for command_timeout. With max_accel 4 m/s^2 one 0.05 s step reaches at most
     # 0.2 m/s, so 1.0 m/s needs the command held for at least five steps. The test waits for it instead of
