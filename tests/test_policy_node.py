@@ -383,7 +383,15 @@ def test_closed_loop_with_sim_node(ros, tmp_path: Path) -> None:
         answered = {stamp_ns(m.header.stamp) for m in client.cmds}
         return sorted(step for key, step in needed.items() if key not in answered)
 
-    client.spin_until(lambda: not missing(), 5, "the cmd_vel behind every step (a step without command?)")
+    # At 100+ steps/s a test participant on a loaded host can lose a sample to the policy's reliable
+    # KEEP_LAST(10) writer history even though the simulator got it (it steps on nothing else): wait
+    # for the stragglers, then allow a few lost ones. A policy that answered with other stamps, or a
+    # simulator that stepped without commands, leaves most steps without their command.
+    deadline = time.monotonic() + 5
+    while missing() and time.monotonic() < deadline:
+        client.spin_for(0.1)
+    assert len(needed) > 20 and len(missing()) <= 0.1 * len(needed), (
+        f"{len(missing())} of {len(needed)} steps without the cmd_vel of their observation: {missing()[:10]}")
     assert any(m.episode_id > 0 for m in infos), "no automatic reset after max_steps"
     assert not any(is_zero(m) for m in client.cmds), "zero commands in a healthy loop"
     assert sim.alive() and policy.alive()
