@@ -49,6 +49,7 @@ learning:
   max_updates_per_episode: null
   lr_after_pass: 1.0          # learning rates x this from the first passing evaluation on (1 = unchanged)
   clone_after_pass: 0.0       # clone term on success-pool rows from the first passing evaluation on (0 = off)
+  entropy_after_pass: null    # SAC temperature target (nats) from the first passing evaluation on (null = off)
 augment:
   random_shift: false         # DrQ random shift, candidate for holding success [trial]
   pad: 2

@@ -10,6 +10,7 @@ prototype trial on the 2-core CPU, [sac] the SAC / DrQ literature default.
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any
@@ -100,7 +101,12 @@ class LearningConfig:
     clone_after_pass: from the first passing periodic evaluation on, the actor loss adds a clone term of
     this weight on the batch rows from the success pool (self-imitation of the flights that arrived:
     the squared distance of the actor's deterministic action to the stored one, in normalised units,
-    scaled as train-offline's TD3+BC term, bags/offline.py); 0 = off. Continuous SAC only."""
+    scaled as train-offline's TD3+BC term, bags/offline.py); 0 = off. Continuous SAC only.
+    entropy_after_pass: from the first passing periodic evaluation on, SAC's automatic temperature aims
+    at this policy entropy (nats) instead of sac.target_entropy: a lower target lets the temperature
+    fall, so the entropy bonus stops pulling a converged policy's mean actions away from the ones that
+    arrive (tanh squashing rewards means near zero) and the training flights explore less. None =
+    unchanged. SAC (continuous or discrete) only."""
 
     delayed: bool = True
     update_ratio: float = 0.5
@@ -109,6 +115,7 @@ class LearningConfig:
     max_updates_per_episode: int | None = None
     lr_after_pass: float = 1.0
     clone_after_pass: float = 0.0
+    entropy_after_pass: float | None = None
 
 
 @dataclass
@@ -205,6 +212,10 @@ class TrainConfig:
             raise ConfigError("sac.n_step must be in [1, 100]")
         if not 0.0 <= self.eval.target_success <= 1.0:
             raise ConfigError("eval.target_success must be in [0, 1]")
+        entropy = self.learning.entropy_after_pass
+        if entropy is not None and (isinstance(entropy, bool) or not isinstance(entropy, (int, float))
+                                    or not math.isfinite(entropy) or self.algo != "sac"):
+            raise ConfigError("learning.entropy_after_pass must be a finite number (nats), with algo 'sac'")
         if self.eval.stop_after_passes < 0 or self.eval.every_episodes < 0 or self.eval.episodes < 0:
             raise ConfigError("eval.every_episodes, eval.episodes and eval.stop_after_passes must be >= 0")
         o = self.offline

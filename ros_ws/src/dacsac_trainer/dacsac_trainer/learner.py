@@ -109,6 +109,7 @@ class Learner:
         self.lr_scale = 1.0  # learning.lr_after_pass once an evaluation passed (note_evaluation)
         self._applied_lr_scale = 1.0  # what the optimizers run with (set before the next updates)
         self.clone_weight = 0.0  # learning.clone_after_pass once an evaluation passed (note_evaluation)
+        self.target_entropy: float | None = None  # learning.entropy_after_pass once an evaluation passed
 
     @classmethod
     def from_env(cls, env: Any, config: TrainConfig, seed: int | None = None) -> Learner:
@@ -272,6 +273,7 @@ class Learner:
             return stats
         t0 = time.perf_counter()
         self._apply_clone_weight()
+        self._apply_target_entropy()
         if self.lr_scale != self._applied_lr_scale:
             self._apply_lr_scale()
         sums: dict[str, float] = {}
@@ -289,9 +291,10 @@ class Learner:
         return stats
 
     def note_evaluation(self, passed: bool) -> bool:
-        """A periodic evaluation's verdict: the first pass sets ``lr_scale`` to learning.lr_after_pass and
-        ``clone_weight`` to learning.clone_after_pass (both applied before the next updates, on whichever
-        thread runs them). True when this call changed either."""
+        """A periodic evaluation's verdict: the first pass sets ``lr_scale`` to learning.lr_after_pass,
+        ``clone_weight`` to learning.clone_after_pass and ``target_entropy`` to learning.entropy_after_pass
+        (all applied before the next updates, on whichever thread runs them). True when this call changed
+        any of them."""
         if not passed:
             return False
         factor = float(self.config.learning.lr_after_pass)
@@ -301,6 +304,9 @@ class Learner:
             self.lr_scale, changed = factor, True
         if clone > 0 and self.clone_weight != clone:
             self.clone_weight, changed = clone, True
+        entropy = self.config.learning.entropy_after_pass
+        if entropy is not None and self.target_entropy != float(entropy):
+            self.target_entropy, changed = float(entropy), True
         return changed
 
     def after_pass_summary(self) -> str:
@@ -310,6 +316,8 @@ class Learner:
             parts.append(f"learning rates x {self.lr_scale:g} (learning.lr_after_pass)")
         if self.clone_weight > 0:
             parts.append(f"clone term {self.clone_weight:g} on success-pool rows (learning.clone_after_pass)")
+        if self.target_entropy is not None:
+            parts.append(f"target entropy {self.target_entropy:g} nats (learning.entropy_after_pass)")
         return ", ".join(parts) or "nothing"
 
     def _apply_clone_weight(self) -> None:
@@ -325,6 +333,12 @@ class Learner:
         agent.bc_weight = self.clone_weight
         agent.q_weight = self.config.offline.q_weight
         self.agent = agent
+
+    def _apply_target_entropy(self) -> None:
+        """The temperature's target from a pass on (the SAC agents read ``target_entropy`` in each update;
+        the clone-term agent swapped in by _apply_clone_weight is one of them)."""
+        if self.target_entropy is not None:
+            self.agent.target_entropy = self.target_entropy
 
     def _apply_lr_scale(self) -> None:
         for opt, base in self.agent.optimizers().values():
@@ -363,6 +377,7 @@ class Learner:
                 "seed": self.seed,
                 "lr_scale": self.lr_scale,
                 "clone_weight": self.clone_weight,
+                "target_entropy": self.target_entropy,
             },
             "rng": {"torch": self.gen.get_state(), "numpy": self.rng.bit_generator.state},
             "buffers": self.pool.state_dict() if include_buffers else None,
@@ -375,6 +390,9 @@ class Learner:
         self.clone_weight = float(c.get("clone_weight", 0.0))  # checkpoints before clone_after_pass: 0
         self._apply_clone_weight()  # before the agent's state, so that the clone term's |Q| scale loads too
         self.agent.load_state_dict(d["agent"])
+        entropy = c.get("target_entropy")  # checkpoints before entropy_after_pass: none
+        self.target_entropy = None if entropy is None else float(entropy)
+        self._apply_target_entropy()
         self.version, self.total_steps = int(c["version"]), int(c["total_steps"])
         self.total_updates, self.episodes = int(c["total_updates"]), int(c["episodes"])
         self._credit = float(c["credit"])

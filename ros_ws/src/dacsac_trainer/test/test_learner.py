@@ -359,3 +359,53 @@ def test_clone_term_on_success_rows_from_the_first_passing_evaluation(small_conf
     for bad, extra in wrong:
         with pytest.raises(ConfigError, match="clone_after_pass"):
             small_config.with_overrides({"learning": {"clone_after_pass": bad}, **extra})
+
+
+@pytest.mark.parametrize("action_mode", ["continuous", "discrete"])
+def test_target_entropy_drops_once_from_the_first_passing_evaluation(small_config, action_mode):
+    """learning.entropy_after_pass: the temperature's target moves to the configured entropy at the first
+    pass (before the next updates), which lets the temperature fall faster than with the old target from
+    the same state and batch; a resume and the clone-term agent keep it."""
+    cfg = small_config.with_overrides({"action_mode": action_mode, "learning": {"entropy_after_pass": -4.0}})
+    env = ToyCorridor()
+    learner = Learner.from_env(env, cfg, seed=5)
+    start = learner.agent.target_entropy
+    assert start == (-2.0 if action_mode == "continuous" else pytest.approx(0.5 * np.log(3)))
+    _fill(learner, env, 8)
+    assert not learner.note_evaluation(False) and learner.target_entropy is None
+    assert learner.note_evaluation(True) and learner.target_entropy == -4.0
+    assert learner.agent.target_entropy == start  # nothing moves until the next batch of updates
+    assert "target entropy -4 nats" in learner.after_pass_summary()
+    state = learner.state_dict(include_buffers=False)
+    batch = learner.sample_batch()
+    _fill(learner, env, 1, seed=60)
+    assert learner.agent.target_entropy == -4.0
+    assert not learner.note_evaluation(True)  # once, latched
+
+    # one update from the same state and batch: the lower target gives the lower temperature
+    alphas = []
+    for target in (-4.0, start):
+        twin = Learner.from_env(env, cfg, seed=5)
+        twin.load_state_dict(copy.deepcopy(state))  # the optimizer moments would be shared otherwise
+        twin.agent.target_entropy = target
+        twin.agent.update({k: v.clone() for k, v in batch.items()})
+        alphas.append(float(twin.agent.log_alpha.detach()))
+    assert alphas[0] < alphas[1]
+
+    resumed = Learner.from_env(env, cfg, seed=5)
+    resumed.load_state_dict(learner.state_dict(include_buffers=False))
+    assert resumed.target_entropy == -4.0 and resumed.agent.target_entropy == -4.0
+    if action_mode == "continuous":  # with the clone term too: the swapped-in agent gets the target
+        both = cfg.with_overrides({"learning": {"clone_after_pass": 0.5}})
+        cloned = Learner.from_env(env, both, seed=5)
+        cloned.load_state_dict(learner.state_dict(include_buffers=False))
+        assert cloned.note_evaluation(True)
+        cloned._apply_clone_weight()
+        cloned._apply_target_entropy()
+        assert type(cloned.agent).__name__ == "OfflineSAC" and cloned.agent.target_entropy == -4.0
+
+    plain = Learner.from_env(env, small_config)  # the default None: a pass leaves the target alone
+    assert not plain.note_evaluation(True) and plain.target_entropy is None
+    for bad, extra in ((float("nan"), {}), ("low", {}), (True, {}), (-4.0, {"algo": "td3"})):
+        with pytest.raises(ConfigError, match="entropy_after_pass"):
+            small_config.with_overrides({"learning": {"entropy_after_pass": bad}, **extra})
