@@ -11,7 +11,14 @@
 # is best.pt. Training on after a pass did not hold it, and a pass at 95 % over 50 rounds flew 0.90 on
 # fresh rounds once (docs/ros.md, make train), hence the stricter bar; the launcher then flies best.pt
 # on 100 fresh rounds.
+#
+# env.v_min 0.75: forward speed 0.75-2 m/s instead of default.yaml's 0.5-2. At 0.5 m/s a 400-step flight
+# (0.25 s each) covers 50 m, less than the way to the safety zone, and the per-step reward pays a drone
+# that creeps: two of five seeds timed out in half their flights and ran into the budget (0.00 and 0.87).
+# With 0.75 the same five seeds all passed (0.96-1.00, 3.5-9.0 min; docs/ros.md, make train over seeds).
 extends: default.yaml
+env:
+  v_min: 0.75
 sac:
   n_step: 3
 eval:

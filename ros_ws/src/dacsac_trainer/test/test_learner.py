@@ -267,6 +267,7 @@ def test_config_extends_another_file(tmp_path):
     assert shipped.eval.stop_after_passes == 1
     assert shipped.sac == dataclasses.replace(load_config().sac, n_step=3)
     assert shipped.network == load_config().network and shipped.buffer == load_config().buffer
+    assert shipped.env == {"v_min": 0.75}  # a 400-step flight at the slowest command covers the corridor
 
 
 def _learning_rates(learner: Learner) -> dict[str, float]:
