@@ -59,10 +59,13 @@ lint: setup
 # pytest-xdist: a test file per worker at a time (module fixtures start once); tests/domains.py gives
 # each worker its own ROS domains. Three workers on two cores: the ROS tests wait on process start-up
 # and DDS discovery, which a third worker fills (docs/benchmarks.md, test suite time).
-# TEST_WORKERS=0 runs the suite serially.
+# TEST_WORKERS=0 runs the suite serially. Tests marked `serial` compare timings against a run of their
+# own (tests/test_isolation.py: two ros-train runs at once against one alone), so they run after the
+# others, on a machine no other test loads; pytest's exit code 5 (PYTEST_ARGS selected none) is fine.
 TEST_WORKERS ?= 3
 test: lint
-	$(WITH_ENV) python -m pytest -n $(TEST_WORKERS) --dist loadfile $(PYTEST_ARGS)
+	$(WITH_ENV) python -m pytest -n $(TEST_WORKERS) --dist loadfile -m "not serial" $(PYTEST_ARGS)
+	$(WITH_ENV) python -m pytest -m serial $(PYTEST_ARGS) || [ $$? -eq 5 ]
 
 constraints:
 	(echo "# Exact versions of every dependency, from 'pip freeze' of a working .venv (Python 3.11, CPU)."; \

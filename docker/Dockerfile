@@ -43,6 +43,7 @@ RUN apt-get update \
         ros-jazzy-common-interfaces \
         ros-jazzy-std-srvs \
         ros-jazzy-diagnostic-msgs \
+        ros-jazzy-domain-coordinator \
         ros-jazzy-ament-package \
         ros-jazzy-rosidl-default-generators \
         ros-jazzy-rosidl-default-runtime \

@@ -1,12 +1,14 @@
 """Shared fixtures for the repository-level tests (workspace, interfaces, ROS integration).
 
 Every ROS process a test starts gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a
-ROS_DOMAIN_ID of its own, so tests never talk to another host or to each other.
+ROS_DOMAIN_ID that no other process on this host holds while the test runs (tests/domains.py), so tests
+never talk to another host, to each other or to a run beside the suite.
 """
 
 from __future__ import annotations
 
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -23,6 +25,8 @@ def repo_root() -> Path:
 
 
 @pytest.fixture
-def ros_env() -> dict[str, str]:
-    """Environment for child ROS processes: localhost discovery, a fresh domain id, unbuffered output."""
-    return ros_child_env()
+def ros_env() -> Iterator[dict[str, str]]:
+    """Environment for child ROS processes: localhost discovery, a domain reserved for the test's
+    duration, unbuffered output."""
+    with ros_child_env() as env:
+        yield env

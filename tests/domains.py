@@ -1,43 +1,44 @@
-"""ROS_DOMAIN_IDs for tests: every call gives the next id of this pytest process's own range, and the
-environment a test's child ROS processes run with (ros_child_env).
+"""ROS_DOMAIN_IDs for tests, from the same mechanism every dacsac stack uses (dacsac_ros.domains, over
+domain_coordinator): a test holds a domain that no other process on this host holds, whether it is
+another pytest-xdist worker, another test run or a ``make train`` beside the suite, for as long as its
+processes live.
 
-Ids stay in 1-100 (the range ROS 2 documents as safe on Linux: higher ids can reach the ephemeral
-port range). A serial run cycles through all 100; under pytest-xdist each worker (PYTEST_XDIST_WORKER
-gw0, gw1, ...) gets a disjoint block of 100 // PYTEST_XDIST_WORKER_COUNT ids, so two tests running
-at once never share a domain. An id comes back only after a block's worth of later tests, and every
-test stops the processes it started.
+- ``ros_child_env()``: a context manager giving the environment for child ROS processes on a reserved
+  domain (localhost discovery, unbuffered output); the domain is free again when the block ends, after
+  the test has stopped what it started.
+- ``self_choosing_env()``: the environment for a ``dacsac`` command that starts a stack of its own:
+  ROS_DOMAIN_ID unset, so that the command reserves its own domain as it does for a user.
 """
 
 from __future__ import annotations
 
-import itertools
+import contextlib
 import os
+from collections.abc import Iterator
 
-FIRST, LAST = 1, 100
-_counter = itertools.count()
-
-
-def _worker() -> tuple[int, int]:
-    """(index, count) of this pytest-xdist worker; (0, 1) outside xdist."""
-    name = os.environ.get("PYTEST_XDIST_WORKER", "")
-    count = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1") or 1)
-    index = int(name[2:]) if name.startswith("gw") and name[2:].isdigit() else 0
-    return index, max(1, count)
+from dacsac_ros.domains import ENV_VAR, RESERVED_BY_PARENT_ENV, reserve_free_domain
 
 
-def fresh_domain_id() -> int:
-    """The next ROS_DOMAIN_ID of this process's block."""
-    index, count = _worker()
-    block = (LAST - FIRST + 1) // count
-    if block < 1 or index >= count:
-        raise RuntimeError(f"cannot give xdist worker {index} of {count} its own ROS domain")
-    return FIRST + index * block + next(_counter) % block
-
-
-def ros_child_env() -> dict[str, str]:
-    """Environment for child ROS processes: localhost discovery, a fresh domain id, unbuffered output."""
+def _base_env() -> dict[str, str]:
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_DOMAIN_ID"] = str(fresh_domain_id())
     env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+@contextlib.contextmanager
+def ros_child_env() -> Iterator[dict[str, str]]:
+    """Environment for child ROS processes on a domain reserved while the block runs."""
+    with reserve_free_domain() as domain:
+        env = _base_env()
+        env[ENV_VAR] = str(domain)
+        env[RESERVED_BY_PARENT_ENV] = str(domain)  # a dacsac command run with it takes it as its own
+        yield env
+
+
+def self_choosing_env() -> dict[str, str]:
+    """Environment for a stack-starting ``dacsac`` command: localhost discovery, no ROS_DOMAIN_ID."""
+    env = _base_env()
+    env.pop(ENV_VAR, None)
+    env.pop(RESERVED_BY_PARENT_ENV, None)
     return env

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from domains import ros_child_env
+from domains import self_choosing_env
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "ros_ws" / "src" / "dacsac_trainer" / "config"
@@ -25,8 +25,9 @@ EPISODES = 3
 
 
 def _env() -> dict[str, str]:
-    """tests/domains.ros_child_env (a fresh domain) with one OpenMP thread per child process."""
-    return {**ros_child_env(), "OMP_NUM_THREADS": "1"}
+    """For a ``dacsac`` command: it reserves its own ROS domain (tests/domains.self_choosing_env), with
+    one OpenMP thread per child process."""
+    return {**self_choosing_env(), "OMP_NUM_THREADS": "1"}
 
 
 def _dacsac(
@@ -193,14 +194,14 @@ def test_offline_training_gives_a_checkpoint_eval_flies(collected: Path, tmp_pat
     assert report["results"][0]["blocks"][0]["rounds"] == 2
 
 
-def test_killed_recorder_bag_is_readable_and_reindexable(tmp_path: Path) -> None:
+def test_killed_recorder_bag_is_readable_and_reindexable(tmp_path: Path, ros_env: dict[str, str]) -> None:
     from dacsac_trainer.bags.reader import BagReport, iter_raw
     from dacsac_trainer.bags.tools import reindex
 
     sys.path.insert(0, str(Path(__file__).parent))
     from node_procs import node_command
 
-    env = _env()
+    env = {**ros_env, "OMP_NUM_THREADS": "1"}  # nodes started here: the test's reserved domain
     bag = tmp_path / "killed"
     logs = [open(tmp_path / f"{n}.log", "w") for n in ("rec", "sim", "pol")]  # noqa: SIM115
     ns = ["-r", "__ns:=/k"]

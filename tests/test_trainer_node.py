@@ -314,7 +314,8 @@ def _probed_run(repo_root: Path, tmp_path: Path, ros_env: dict[str, str], inject
                                    train_config=str(learner_yaml or repo_root / LEARNER_YAML),
                                    report=False, progress=False,
                                    domain_id=int(ros_env["ROS_DOMAIN_ID"]), discovery="LOCALHOST", **options)
-        opts.trainer_parameters = {**trainer_parameters, "wait_for_start": True}
+        # The probe is a deliberate extra writer on /sim0: the trainer names it and trains on.
+        opts.trainer_parameters = {"foreign_traffic": "warn", **trainer_parameters, "wait_for_start": True}
         result = supervise.run_stack(opts)
     finally:
         os.killpg(probe.pid, signal.SIGINT)
@@ -339,6 +340,13 @@ def test_trainer_node_trains_over_three_processes_and_survives_bad_input(
     assert result.returncode == 0, f"{result.reason}\n{trainer_log[-3000:]}"
     assert result.exit_codes["trainer"] == 0
     assert "start called after" in trainer_log  # wait_for_start held the first reset for the probe
+    # The probe writes on /sim0/step_info and cmd_vel beside the stack's own writers: named, by name.
+    named = r"(/probe, /sim0/sim_node|/sim0/sim_node, /probe)\. "
+    found = re.search(r"\[WARN\] \[trainer_node\]: 2 other participant\(s\) publishes on /sim0/step_info "
+                      r"where this stack has 1, on ROS_DOMAIN_ID=\d+: " + named, trainer_log)
+    assert found, trainer_log[-3000:]
+    assert "other participant(s) publishes on /sim0/depth/image besides this node" in sim_log
+    assert "/probe" in policy_log and "other participant(s) publishes on /sim0/cmd_vel" in policy_log
     summary = json.loads((out / "trainer_summary.json").read_text())
 
     # The weight version rises with every episode (each one ends with updates in this config).

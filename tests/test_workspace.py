@@ -166,20 +166,19 @@ def test_env_sh_keeps_discovery_on_localhost() -> None:
     assert out.stdout.strip().splitlines()[-1] == "LOCALHOST", out.stderr
 
 
-def test_xdist_workers_get_disjoint_ros_domains(monkeypatch: pytest.MonkeyPatch) -> None:
-    """tests/domains.py: each pytest-xdist worker draws from its own block of 1-100, wrapping inside it."""
+def test_tests_hold_their_ros_domain_through_domain_coordinator() -> None:
+    """tests/domains.py: a test's domain is reserved (domain_coordinator's port is bound) for as long as
+    the block runs, so no pytest-xdist worker, other test run or dacsac run beside the suite gets it;
+    a dacsac command started with that environment takes it as its own."""
     import domains
+    from dacsac_ros import domains as stack_domains
 
-    seen = {}
-    for worker in ("gw0", "gw1"):
-        monkeypatch.setenv("PYTEST_XDIST_WORKER", worker)
-        monkeypatch.setenv("PYTEST_XDIST_WORKER_COUNT", "2")
-        seen[worker] = {domains.fresh_domain_id() for _ in range(120)}
-    assert seen["gw0"] == set(range(1, 51)) and seen["gw1"] == set(range(51, 101))
-    monkeypatch.delenv("PYTEST_XDIST_WORKER")
-    monkeypatch.delenv("PYTEST_XDIST_WORKER_COUNT")
-    assert {domains.fresh_domain_id() for _ in range(200)} == set(range(1, 101))
-    monkeypatch.setenv("PYTEST_XDIST_WORKER", "gw3")
-    monkeypatch.setenv("PYTEST_XDIST_WORKER_COUNT", "2")
-    with pytest.raises(RuntimeError, match="own ROS domain"):
-        domains.fresh_domain_id()
+    held = stack_domains.is_reserved
+    with domains.ros_child_env() as env, domains.ros_child_env() as other:
+        domain = int(env["ROS_DOMAIN_ID"])
+        assert int(other["ROS_DOMAIN_ID"]) != domain and held(domain)
+        assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+        with stack_domains.stack_domain(environ=env) as child:
+            assert (child.domain_id, child.shared) == (domain, False)
+    assert not held(domain)
+    assert "ROS_DOMAIN_ID" not in domains.self_choosing_env()

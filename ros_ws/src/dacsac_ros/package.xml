@@ -3,13 +3,14 @@
 <package format="3">
   <name>dacsac_ros</name>
   <version>0.1.0</version>
-  <description>What every dacsac ROS 2 node shares: QoS profiles, stamp helpers, the parameter table and the resilient spin loop.</description>
+  <description>What every dacsac ROS 2 node shares: QoS profiles, stamp helpers, the parameter table, the resilient spin loop and the stack's ROS domain.</description>
   <maintainer email="maintainers@dacsac.org">dacsac maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <depend>rclpy</depend>
   <depend>rcl_interfaces</depend>
   <depend>builtin_interfaces</depend>
+  <exec_depend>domain_coordinator</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

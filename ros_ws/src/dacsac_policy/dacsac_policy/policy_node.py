@@ -57,6 +57,7 @@ from typing import Any
 import numpy as np
 import torch
 from dacsac_interfaces.msg import PolicyWeights
+from dacsac_ros.graph import ForeignTrafficWatch
 from dacsac_ros.params import ParameterTable, declare_parameters, float_range, int_range, set_parameters
 from dacsac_ros.qos import latched_qos, reliable_qos, sensor_qos
 from dacsac_ros.spin import run_node
@@ -197,9 +198,15 @@ class PolicyNode(Node):
         self.create_timer(float(self.p["diagnostics_period"]), self._publish_diagnostics)
         if not self._lockstep:
             self.create_timer(float(self.p["watchdog_period"]), self._watchdog)
+        # Another writer of this node's commands (a second stack, a teleop left running), or a second
+        # trainer pushing weights here: warn once each.
+        self.foreign = ForeignTrafficWatch(self)
+        self.foreign.publisher(self.cmd_pub)
+        self.foreign.expect_publishers("policy/weights", 1)
         state = f"weight version {self.policy.version}" if self.policy else "no weights yet (zero velocity)"
         self.get_logger().info(f"policy_node ready: mode {self.p['mode']}, "
-                               f"{'deterministic' if self.p['deterministic'] else 'stochastic'}, {state}")
+                               f"{'deterministic' if self.p['deterministic'] else 'stochastic'}, {state}, "
+                               f"ROS_DOMAIN_ID={self.context.get_domain_id()}")
 
     # parameters -------------------------------------------------------------------------------
     def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:

@@ -35,6 +35,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from dacsac_ros.domains import (
+    NoFreeDomainError,
+    add_domain_argument,
+    announce_domain,
+    child_domain_environment,
+    stack_domain,
+)
 
 REPO_ROOT = Path(__file__).resolve().parents[4]
 DRONE_YAML = REPO_ROOT / "ros_ws" / "src" / "dacsac_bringup" / "config" / "drone.yaml"
@@ -56,6 +63,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="Fast DDS XML profile for both sides (default: the shipped large-image profile; "
                              "'' = Fast DDS defaults)")
     parser.add_argument("--json", type=Path, help="also write the JSON report here")
+    add_domain_argument(parser)
 
 
 def render_frames(n: int, width: int, height: int, seed: int = 0) -> list[bytes]:
@@ -81,6 +89,14 @@ def _percentile(values: list[float], q: float) -> float:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
+    """The benchmark on the stack's own ROS domain (dacsac_ros.domains), reserved while it runs."""
+    with stack_domain(getattr(args, "domain_id", None), os.environ) as domain:
+        announce_domain("bench drone", domain)
+        return {**_run(args, domain.domain_id, child_domain_environment(domain)),
+                "ros_domain": domain.describe()}
+
+
+def _run(args: argparse.Namespace, domain: int, base_env: dict[str, str]) -> dict[str, Any]:
     import rclpy
     from geometry_msgs.msg import PoseStamped, TwistStamped
     from nav_msgs.msg import Odometry
@@ -94,10 +110,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(Path(args.dds_profile).resolve())
     else:
         os.environ.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
-    domain = int(os.environ.get("ROS_DOMAIN_ID", "0"))
     namespace = f"/bench_drone_{os.getpid()}"
-    env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE",
-                                                                         "LOCALHOST")}
+    env = {**base_env, "ROS_AUTOMATIC_DISCOVERY_RANGE": os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE",
+                                                                       "LOCALHOST")}
     log = tempfile.NamedTemporaryFile("w+", prefix="bench_drone_", suffix=".log", delete=False)  # noqa: SIM115
     node_cmd = [sys.executable, "-m", "dacsac_policy.policy_node", "--ros-args", "--params-file",
                 str(args.params_file), "-p", f"checkpoint:={args.checkpoint}", "-r", f"__ns:={namespace}"]
@@ -232,7 +247,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def main(args: argparse.Namespace) -> int:
-    report = run(args)
+    try:
+        report = run(args)
+    except (ValueError, NoFreeDomainError) as exc:  # a bad ROS_DOMAIN_ID / --domain-id, or no domain free
+        print(f"bench drone: {exc}", file=sys.stderr)
+        return 2
     text = json.dumps(report, indent=2)
     print(text)
     if args.json:

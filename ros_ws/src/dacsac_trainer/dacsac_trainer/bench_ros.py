@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from dacsac_ros.domains import add_domain_argument, announce_domain
 
 from dacsac_trainer.launcher.config import StackOptions, discovery_range
 from dacsac_trainer.launcher.supervise import run_stack
@@ -106,7 +107,7 @@ def run_ros(learner_yaml: Path, world: str, episodes: int, seed: int, max_steps:
     opts = StackOptions(config_path=cfg_path, world=world, episodes=episodes, num_sims=num_sims,
                         out_dir=out, seed=seed, train_config=str(learner_yaml), eval_rounds=0,
                         report=False, progress=False, domain_id=domain_id, discovery=discovery_range(None))
-    result = run_stack(opts)
+    result = run_stack(opts, announce=lambda domain: announce_domain("bench ros", domain))
     rows = list(csv.DictReader((out / "episodes.csv").open())) if (out / "episodes.csv").exists() else []
     if result.returncode != 0 or len(rows) < episodes:
         raise RuntimeError(f"ROS loop failed: {result.reason}; {len(rows)} of {episodes} episodes; logs in "
@@ -118,7 +119,8 @@ def run_ros(learner_yaml: Path, world: str, episodes: int, seed: int, max_steps:
     return {"steps": steps, "episodes": len(rows), "wall_s": round(loop, 3),
             "steps_per_s": round(steps / loop, 1), "stack_wall_s": round(result.wall_s, 1),
             "startup_and_shutdown_s": round(result.wall_s - loop, 1), "num_sims": num_sims,
-            "updates": sum(int(r["updates"]) for r in rows)}
+            "updates": sum(int(r["updates"]) for r in rows),
+            "ros_domain": result.domain.describe() if result.domain is not None else None}
 
 
 def run(world: str = "env1", episodes: int = 20, max_steps: int = 100, image: int = 32, seed: int = 0,
@@ -153,7 +155,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--learn", action="store_true", help="keep the config's update ratio in both loops")
     parser.add_argument("--num-sims", dest="num_sims", type=int, default=1, help="simulators in the ROS loop")
     parser.add_argument("--out", type=Path, help="folder for the ROS run's logs (default: a temp folder)")
-    parser.add_argument("--domain-id", dest="domain_id", type=int, help="ROS_DOMAIN_ID of the ROS loop")
+    add_domain_argument(parser)
     parser.add_argument("--json", type=Path, help="also write the result here")
 
 

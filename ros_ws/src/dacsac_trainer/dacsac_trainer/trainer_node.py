@@ -67,6 +67,7 @@ import rclpy
 from dacsac_interfaces.msg import PolicyWeights, StepInfo
 from dacsac_interfaces.srv import Reset
 from dacsac_policy.weights import WEIGHTS_FORMAT
+from dacsac_ros.graph import FOREIGN_TRAFFIC_EXIT_CODE, ForeignTraffic, ForeignTrafficWatch
 from dacsac_ros.params import ParameterTable, declare_parameters, float_range, int_range, set_parameters
 from dacsac_ros.qos import latched_qos, reliable_qos
 from dacsac_ros.spin import make_executor
@@ -156,7 +157,12 @@ PARAMETERS: ParameterTable = {
     "evaluate": (True, "periodic deterministic evaluation in this process (learner config eval: every "
                  "N episodes, best.pt); the simulators wait meanwhile", {}, False),
     "tensorboard": (True, "write TensorBoard scalars to checkpoint_dir/tb (as dacsac train does)", {}, True),
+    "foreign_traffic": ("error", "another participant writing on this stack's topics or calling its "
+                        "simulators' reset (a second stack on this domain): error = log it and stop the "
+                        "run (exit code 3); warn = log it and train on (a deliberate extra writer such as "
+                        "a test probe)", {}, True),
 }
+FOREIGN_TRAFFIC_MODES = ("error", "warn")
 
 
 def validate_parameters(values: dict[str, Any]) -> str | None:
@@ -169,6 +175,9 @@ def validate_parameters(values: dict[str, Any]) -> str | None:
         return f"parameter namespaces: {bad} are not valid ROS namespaces"
     if values["action_mode"] not in ACTION_MODES:
         return f"parameter action_mode must be one of {ACTION_MODES}, got {values['action_mode']!r}"
+    if values["foreign_traffic"] not in FOREIGN_TRAFFIC_MODES:
+        return (f"parameter foreign_traffic must be one of {FOREIGN_TRAFFIC_MODES}, "
+                f"got {values['foreign_traffic']!r}")
     config = str(values["config"])
     if config and not Path(config).expanduser().is_file():
         return f"parameter config: {config} is not a file"
@@ -268,6 +277,10 @@ class TrainerNode(Node):
         low = self.learner.actor_config.action_low
         high = self.learner.actor_config.action_high
         self.links: list[SimLink] = []
+        # Another stack on this domain with the same namespaces takes this run's resets, commands and
+        # weights, and feeds it episodes it did not start: an error that ends the run (_on_foreign).
+        self.abort_reason = ""
+        self.foreign = ForeignTrafficWatch(self, self._on_foreign, period_s=1.0)
         for ns in [str(n).strip("/") for n in self.p["namespaces"]] or [""]:
             session = SimSession(ns, low, high, self.settings, expected_size=expected, warn=self._warn,
                                  note=self.get_logger().info, discrete_actions=self.learner.discrete_actions)
@@ -282,8 +295,9 @@ class TrainerNode(Node):
         self.get_logger().info(
             f"trainer_node ready: {len(self.links)} simulator(s) {[lk.label for lk in self.links]}, "
             f"budget {self.budget} episodes ({self.episodes_done} done), weight version {self.version}, "
-            f"checkpoints in {self.out_dir}")
+            f"checkpoints in {self.out_dir}, ROS_DOMAIN_ID={self.context.get_domain_id()}")
         self._emit_progress(None, None)
+        self.foreign.check()  # at start-up too: a participant discovered already is named at once
 
     # ----------------------------------------------------------------------------------- setup
     def _init_learner(self) -> tuple[int, bytes, int, int, dict[str, Any]]:
@@ -333,8 +347,23 @@ class TrainerNode(Node):
         link.weights_pub = self.create_publisher(PolicyWeights, prefix + "policy/weights",
                                                  latched_qos())
         link.reset_client = self.create_client(Reset, prefix + "reset")
+        self.foreign.publisher(link.weights_pub)
+        self.foreign.client(link.reset_client)
+        self.foreign.expect_publishers(prefix + "step_info", 1)
+        self.foreign.expect_publishers(prefix + "cmd_vel", 1)
         self._push_weights(link)
         return link
+
+    def _on_foreign(self, found: ForeignTraffic) -> None:
+        """Another participant on this stack's topics: log it as an error and end the run (code 3), or
+        only warn with foreign_traffic:=warn."""
+        if self.p["foreign_traffic"] == "warn":
+            self.get_logger().warning(found.message())
+            return
+        self.get_logger().error(found.message())
+        if not self.abort_reason:
+            self.abort_reason = "stopped: another stack shares this run's topics"
+            self.finished, self.exit_code = True, FOREIGN_TRAFFIC_EXIT_CODE
 
     # ---------------------------------------------------------------------------- parameters
     def _apply_settings(self) -> None:
@@ -819,8 +848,9 @@ def main(args: list[str] | None = None) -> int:
                 node._collect_job(final=True)  # an update in progress finishes and is counted
             except Exception as exc:
                 node.get_logger().error(f"last update failed: {exc!r}")
-            why = (node.stop_reason or "budget reached") if node.finished and node.exit_code == 0 else \
-                "no simulator left" if node.finished else "shutdown requested"
+            why = node.abort_reason or ((node.stop_reason or "budget reached")
+                                        if node.finished and node.exit_code == 0 else
+                                        "no simulator left" if node.finished else "shutdown requested")
             node.get_logger().info(f"{why}: saving the final checkpoint")
             try:
                 node.save_checkpoint(wait=True)

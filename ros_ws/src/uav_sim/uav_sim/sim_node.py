@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 from dacsac_interfaces.msg import StepInfo
 from dacsac_interfaces.srv import Reset
+from dacsac_ros.graph import ForeignTrafficWatch
 from dacsac_ros.params import ParameterTable, declare_parameters, float_range, int_range, set_parameters
 from dacsac_ros.qos import latched_qos, reliable_qos
 from dacsac_ros.spin import run_node
@@ -176,6 +177,11 @@ class SimNode(Node):
         cmd_type = TwistStamped if self.p["cmd_vel_stamped"] else Twist
         self.create_subscription(cmd_type, "cmd_vel", self._on_cmd_vel, reliable_qos(10))
         self.create_service(Reset, "reset", self._on_reset)
+        # A second simulator in this namespace, or a second trainer resetting this one: warn once each.
+        self.foreign = ForeignTrafficWatch(self)
+        for pub in (self.image_pub, self.odom_pub, self.step_pub):
+            self.foreign.publisher(pub)
+        self.foreign.expect_clients("reset", 1)
 
         seed = int(self.p["seed"])
         self._start_episode(seed if seed >= 0 else None, options=None)
@@ -188,7 +194,7 @@ class SimNode(Node):
         self.get_logger().info(
             f"sim_node ready: world {self.world_name} order {self.env.world.obstacle_order}, "
             f"{self.p['mode']}, {config.image_width}x{config.image_height} {config.renderer}, "
-            f"period {period} s, max_steps {config.max_steps}")
+            f"period {period} s, max_steps {config.max_steps}, ROS_DOMAIN_ID={self.context.get_domain_id()}")
 
     # parameters -------------------------------------------------------------------------------
     def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 import threading
@@ -34,6 +35,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from dacsac_ros.domains import (
+    NoFreeDomainError,
+    StackDomain,
+    add_domain_argument,
+    announce_domain,
+    requested_domain,
+    stack_domain,
+)
 
 from dacsac_trainer.bags.recorder import RECORDER_PREFIX
 from dacsac_trainer.bags.types import WRITER_SETTLE_S, unmatched
@@ -295,21 +304,36 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-wall-s", type=float, default=0.0, help="stop after this long (0 = no limit)")
     parser.add_argument("--startup-timeout", type=float, default=60.0)
     parser.add_argument("-v", "--verbose", action="store_true", help="echo the nodes' output")
+    add_domain_argument(parser)
 
 
 def main(args: argparse.Namespace) -> int:
+    bag: Path = args.bag
+    if bag.exists():
+        print(f"collect: {bag} exists already; not overwriting", file=sys.stderr)
+        return 2
+    if args.policy != "random" and not Path(args.policy).is_file():
+        print(f"collect: checkpoint {args.policy} not found", file=sys.stderr)
+        return 2
+    try:
+        requested_domain(getattr(args, "domain_id", None))
+        with stack_domain(getattr(args, "domain_id", None), os.environ) as domain:
+            announce_domain("collect", domain)
+            return _collect(args, domain)
+    except (ValueError, NoFreeDomainError) as exc:
+        print(f"collect: {exc}", file=sys.stderr)
+        return 2
+
+
+def _collect(args: argparse.Namespace, domain: StackDomain) -> int:
+    """collect's run, with every process (the recorder, simulators, policy nodes and this one's
+    collector node) on ``domain``."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
     bag: Path = args.bag
-    if bag.exists():
-        print(f"collect: {bag} exists already; not overwriting", file=sys.stderr)
-        return 2
     random_policy = args.policy == "random"
-    if not random_policy and not Path(args.policy).is_file():
-        print(f"collect: checkpoint {args.policy} not found", file=sys.stderr)
-        return 2
     namespaces = [f"sim{k}" for k in range(max(1, args.num_sims))]
     config = args.config.resolve()
     stack = load_stack_yaml(config)
@@ -317,7 +341,7 @@ def main(args: argparse.Namespace) -> int:
         stack.get("train_config", "") and str(config.parent / stack["train_config"])
     )
     logs = bag.with_name(bag.name + ".logs")
-    env = child_environment()
+    env = child_environment(domain=domain)
     ready = threading.Event()
     closed: dict[str, Any] = {}
     matched: dict[str, dict[str, int]] = {"publishers": {}}  # the recorder's last matched event
@@ -339,7 +363,7 @@ def main(args: argparse.Namespace) -> int:
         stop["sig"] = signum
 
     old = {s: signal.signal(s, handle) for s in (signal.SIGINT, signal.SIGTERM)}
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO, domain_id=domain.domain_id)
     node = rclpy.create_node("collector")
     executor = SingleThreadedExecutor()
     executor.add_node(node)
@@ -451,6 +475,7 @@ def main(args: argparse.Namespace) -> int:
     summary = {
         "bag": str(bag),
         "reason": reason,
+        "ros_domain": domain.describe(),
         "wall_s": round(time.monotonic() - started, 1),
         "episodes": len(episodes),
         "successes": sum(e["outcome"] == "arrived" for e in episodes),

@@ -15,10 +15,17 @@ The package: ``config`` (stack YAML + command line -> ``StackOptions`` -> proces
 from __future__ import annotations
 
 import argparse
-import os
 import shutil
 import sys
 from pathlib import Path
+
+from dacsac_ros.domains import (
+    NoFreeDomainError,
+    StackDomain,
+    add_domain_argument,
+    announce_domain,
+    requested_domain,
+)
 
 from dacsac_trainer.launcher.config import (
     DISCOVERY_RANGES,
@@ -48,7 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--discovery", choices=[r.lower() for r in DISCOVERY_RANGES] + list(DISCOVERY_RANGES),
                         help="ROS discovery range for the children (default LOCALHOST; SUBNET to reach "
                              "nodes on other machines, also via DACSAC_DISCOVERY_RANGE)")
-    parser.add_argument("--domain-id", dest="domain_id", type=int, help="ROS_DOMAIN_ID for the children")
+    add_domain_argument(parser)
     parser.add_argument("--max-wall-s", dest="max_wall_s", type=float,
                         help="stop (checkpoint saved) after this many seconds")
     parser.add_argument("--time-budget", dest="time_budget_s", type=float,
@@ -68,6 +75,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     try:
         opts = options_from_args(args)
+        requested_domain(opts.domain_id, discovery=opts.discovery)  # a bad ROS_DOMAIN_ID fails here
     except (OSError, ValueError) as exc:
         print(f"ros-train: {exc}", file=sys.stderr)
         return 2
@@ -91,10 +99,16 @@ def main(args: argparse.Namespace) -> int:
         return 2
     if opts.config_path is not None:
         shutil.copy(opts.config_path, _mkdir(opts.out_dir) / "stack_config.yaml")
-    domain = os.environ.get("ROS_DOMAIN_ID", "0") if opts.domain_id is None else opts.domain_id
-    print(f"ros-train: {len(specs)} processes, discovery {opts.discovery}, ROS_DOMAIN_ID={domain}, "
-          f"logs in {opts.out_dir / 'logs'}", file=sys.stderr)
-    result = run_stack(opts, specs)
+
+    def announce(domain: StackDomain) -> None:
+        announce_domain("ros-train", domain, f"{len(specs)} processes, logs in {opts.out_dir / 'logs'}, "
+                                             f"discovery {opts.discovery}, ")
+
+    try:
+        result = run_stack(opts, specs, announce)
+    except NoFreeDomainError as exc:
+        print(f"ros-train: {exc}", file=sys.stderr)
+        return 2
     print(f"ros-train: {result.reason} after {result.wall_s:.0f} s", file=sys.stderr)
     report = write_report(opts, result)
     print((result.out_dir / "report.md").read_text())

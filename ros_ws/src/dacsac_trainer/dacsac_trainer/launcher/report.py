@@ -19,6 +19,7 @@ def write_report(opts: StackOptions, result: StackResult) -> dict[str, Any]:
     report: dict[str, Any] = {
         "reason": result.reason,
         "wall_s": round(result.wall_s, 1),
+        "ros_domain": result.domain.describe() if result.domain is not None else None,
         "world": opts.world,
         "num_sims": opts.num_sims,
         "episodes_budget": opts.episodes,
@@ -101,8 +102,8 @@ def evaluate_checkpoint(checkpoint: Path, world: str, rounds: int, seed: int, ou
 
 def report_markdown(report: dict[str, Any]) -> str:
     lines = ["# dacsac ros-train report", ""]
-    for key in ("reason", "wall_s", "world", "num_sims", "episodes_budget", "checkpoint", "best_checkpoint",
-                "reward_curve"):
+    for key in ("reason", "wall_s", "ros_domain", "world", "num_sims", "episodes_budget", "checkpoint",
+                "best_checkpoint", "reward_curve"):
         lines.append(f"- {key}: {report.get(key)}")
     prog = report.get("last_progress") or {}
     if prog:

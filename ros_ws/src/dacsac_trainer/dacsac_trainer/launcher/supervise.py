@@ -18,16 +18,24 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
+from dacsac_ros.domains import StackDomain, child_domain_environment, stack_domain
+from dacsac_ros.graph import FOREIGN_TRAFFIC_EXIT_CODE
+
 from dacsac_trainer.launcher.config import ProcessSpec, StackOptions, build_specs, discovery_range
 from dacsac_trainer.launcher.progress import PROGRESS_PREFIX, ProgressView, parse_progress
 
 
 def child_environment(discovery: str | None = None, domain_id: int | None = None,
-                      base: dict[str, str] | None = None) -> dict[str, str]:
-    """Environment for every child process: discovery range forced, unbuffered Python output."""
+                      base: dict[str, str] | None = None,
+                      domain: StackDomain | None = None) -> dict[str, str]:
+    """Environment for every child process: discovery range forced, unbuffered Python output, the
+    stack's domain (``domain``, marked as reserved for the children when this process holds it; or a
+    plain ``domain_id``)."""
     env = dict(os.environ if base is None else base)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery_range(discovery)
-    if domain_id is not None:
+    if domain is not None:
+        env = child_domain_environment(domain, env)
+    elif domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(int(domain_id))
     env["PYTHONUNBUFFERED"] = "1"
     env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
@@ -162,6 +170,7 @@ class StackResult:
     last_progress: dict[str, Any]
     out_dir: Path
     interrupted: bool = False
+    domain: StackDomain | None = None
 
 
 class _Interrupt:
@@ -189,12 +198,37 @@ class _Interrupt:
             signal.signal(sig, old)
 
 
-def run_stack(opts: StackOptions, specs: list[ProcessSpec] | None = None) -> StackResult:
-    """Start the processes, wait for the trainer to finish (or a signal, or a crash), stop the rest."""
+def run_stack(opts: StackOptions, specs: list[ProcessSpec] | None = None,
+              announce: Callable[[StackDomain], None] | None = None) -> StackResult:
+    """Start the processes on the stack's own ROS domain (dacsac_ros.domains: ``opts.domain_id``,
+    else ROS_DOMAIN_ID, else one that no other live run on this host holds, reserved until every
+    child has stopped), wait for the trainer to finish (or a signal, or a crash), stop the rest.
+    ``announce`` is called with the domain before the first process starts."""
     specs = build_specs(opts) if specs is None else specs
     out = opts.out_dir.resolve()
     out.mkdir(parents=True, exist_ok=True)
-    env = child_environment(opts.discovery, opts.domain_id)
+    with stack_domain(opts.domain_id, os.environ, opts.discovery) as domain:
+        (out / "logs").mkdir(parents=True, exist_ok=True)
+        (out / "logs" / "domain.json").write_text(json.dumps(
+            {"domain_id": domain.domain_id, "source": domain.source, "reserved": domain.reserved,
+             "shared": domain.shared}) + "\n")
+        if announce is not None:
+            announce(domain)
+        result = _run_children(opts, specs, out, child_environment(opts.discovery, domain=domain))
+    result.domain = domain
+    return result
+
+
+def _foreign_reason(trainer: Child) -> str:
+    """The run's end when the trainer stopped on another stack's traffic: its own error line."""
+    lines = [line for line in trainer.tail if "other participant(s)" in line and "[ERROR]" in line]
+    detail = lines[0].split("]: ", 1)[-1] if lines else f"see the trainer log ({trainer.log_path})"
+    return f"trainer stopped (another stack on this ROS domain): {detail}"
+
+
+def _run_children(opts: StackOptions, specs: list[ProcessSpec], out: Path,
+                  env: dict[str, str]) -> StackResult:
+    """run_stack's body, on the environment that names the chosen domain."""
     view = ProgressView(int(opts.episodes), enabled=opts.progress)
     progress_log = (out / "progress.jsonl").open("a", buffering=1)
 
@@ -231,6 +265,8 @@ def run_stack(opts: StackOptions, specs: list[ProcessSpec] | None = None) -> Sta
                 if trainer.poll() is not None:
                     code = trainer.poll()
                     reason = "trainer finished" if code == 0 else f"trainer exited with code {code}"
+                    if code == FOREIGN_TRAFFIC_EXIT_CODE:
+                        reason = _foreign_reason(trainer)
                     returncode = 0 if code == 0 else 1
                     break
                 dead = [c for c in supervisor.exited() if c is not trainer]
