@@ -12,7 +12,8 @@ it gives, in this order of precedence:
 4. else a domain from ``domain_coordinator`` (the ``ros-jazzy-domain-coordinator`` package that
    ament's ``run_test_isolated`` uses to isolate parallel ROS 2 tests): it reserves id N in 1-100 by
    binding TCP port 32768 + N on this host for as long as the context is open, so two live runs never
-   get the same id, whoever started them, and an id is free again the moment its run ends.
+   get the same id, whoever started them, and an id is free again the moment its run ends. The ids
+   are tried from a random start, so that a run seldom gets the id a run just before it had.
 
 A domain that the parent process reserved for its children (``RESERVED_BY_PARENT_ENV`` names it
 beside ROS_DOMAIN_ID) counts as this run's own. Any other named domain (1, 2 or 3) is reserved the
@@ -31,6 +32,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import random
 import socket
 import sys
 from collections.abc import Iterator, Mapping
@@ -143,6 +145,24 @@ def requested_domain(requested: int | None = None, environ: Mapping[str, str] | 
     return None, SOURCE_COORDINATOR
 
 
+class _RotatingSelector:
+    """The ids domain_coordinator tries, 1-100 in turn from a random start.
+
+    Its default selector starts at 1 every time, so a run started just after another one ended gets
+    that run's id back at once. A fresh id per run keeps a new stack clear of whatever the last one
+    left on its domain (a participant that DDS discovery still lists until its lease ends, shared-
+    memory port files of a killed process); the reservation, not the start, is what keeps two live
+    runs apart."""
+
+    def __init__(self) -> None:
+        self._next = random.SystemRandom().randrange(100)
+
+    def __call__(self) -> int:
+        domain = self._next % 100 + 1
+        self._next += 1
+        return domain
+
+
 class _Reservation:
     """domain_coordinator's context, entered and left by hand.
 
@@ -153,7 +173,7 @@ class _Reservation:
     """
 
     def __init__(self, only: int | None = None) -> None:
-        selector = None if only is None else (lambda: only)
+        selector = _RotatingSelector() if only is None else (lambda: only)
         self._cm = domain_coordinator.domain_id(selector)
         self.domain_id: int | None = None
 

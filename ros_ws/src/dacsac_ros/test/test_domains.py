@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import socket
 import subprocess
 import sys
@@ -47,6 +48,17 @@ def test_two_automatic_choices_differ_and_free_their_ids_on_exit() -> None:
         assert not _port_free(a.domain_id) and not _port_free(b.domain_id)
         assert "domain_coordinator" in a.describe() and a.warning() is None
     assert _port_free(a.domain_id) and _port_free(b.domain_id)
+
+
+def test_the_ids_tried_cover_1_to_100_once_from_a_random_start() -> None:
+    starts = set()
+    for _ in range(20):
+        selector = domains._RotatingSelector()
+        ids = [selector() for _ in range(100)]
+        assert sorted(ids) == list(range(1, 101))
+        assert all(b == a % 100 + 1 for a, b in itertools.pairwise(ids))
+        starts.add(ids[0])
+    assert len(starts) > 1, "the start is not fixed"
 
 
 def test_another_process_holding_a_domain_is_never_given_it() -> None:
