@@ -184,7 +184,7 @@ def test_bridge_against_fake_autopilot(bridge: Any) -> None:
     assert len(held) >= 15, f"{len(held)} setpoints in 1 s"
     assert all(velocity(sp) == (0.0, 0.0, 0.0, 0.0) for sp in held), "motion before enable"
     assert {(sp.coordinate_frame, sp.type_mask, sp.target_system, sp.target_component) for sp in held} == {
-        (MAV.MAV_FRAME_BODY_OFFSET_NED, 0x05C7, 1, 1)}
+        (MAV.MAV_FRAME_BODY_NED, 0x05C7, 1, 1)}
     stamps = sorted(sp.time_boot_ms for sp in held)
     gaps = sorted(b - a for a, b in itertools.pairwise(stamps))
     assert gaps[len(gaps) // 2] == pytest.approx(1000 / RATE_HZ, abs=5), "median setpoint period (ms)"

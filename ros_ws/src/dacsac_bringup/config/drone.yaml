@@ -28,6 +28,7 @@
   ros__parameters:
     mavlink_url: udpin:0.0.0.0:14540   # PX4 SITL / companion link; serial: /dev/ttyACM0 with baud
     setpoint_rate: 20.0                # Hz, PX4 offboard needs > 2 Hz
+    setpoint_frame: body_ned           # MAV_FRAME_BODY_NED (8): PX4 takes only 1 and 8, ArduPilot 1/7/8/9
     cmd_timeout: 0.5                   # s without cmd_vel -> zero velocity (hover)
     max_horizontal_speed: 1.0
     max_yaw_rate: 0.7853981633974483

@@ -11,7 +11,7 @@
     target_system: 1             # the autopilot's system id
     target_component: 1          # the autopilot's component id; 0 = any
     setpoint_rate: 20.0          # Hz, 10..100 (PX4 offboard needs > 2 Hz)
-    setpoint_frame: body_offset_ned  # body_offset_ned | body_ned (velocity relative to the heading)
+    setpoint_frame: body_ned     # body_ned (MAV_FRAME_BODY_NED, PX4 + ArduPilot) | body_offset_ned (ArduPilot only)
     stream_in_hold: true         # hold: stream zero-velocity setpoints (true) or only heartbeats (false)
     cmd_timeout: 0.5             # s without cmd_vel -> zero velocity (hover)
     autopilot_timeout: 3.0       # s without an autopilot heartbeat -> link lost -> hold

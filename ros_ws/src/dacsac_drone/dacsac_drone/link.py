@@ -1,9 +1,10 @@
 """MAVLink specifics the bridge needs, without ROS: connection URLs, the setpoint frame and type mask,
 and a small wrapper around a pymavlink connection (send setpoints and heartbeats, drain messages).
 
-Setpoints go out as SET_POSITION_TARGET_LOCAL_NED with velocity and yaw rate only, in a body frame
-aligned with the vehicle's heading (MAV_FRAME_BODY_OFFSET_NED or MAV_FRAME_BODY_NED; for velocity
-both mean forward/right/down relative to the current heading on PX4 and ArduPilot).
+Setpoints go out as SET_POSITION_TARGET_LOCAL_NED with velocity and yaw rate only, by default in
+MAV_FRAME_BODY_NED (8): the one body frame both autopilots take. PX4 accepts only MAV_FRAME_LOCAL_NED
+(1) and MAV_FRAME_BODY_NED (8) and drops any other frame; ArduPilot Copter accepts 1, 7, 8 and 9.
+MAV_FRAME_BODY_OFFSET_NED (9) stays selectable for ArduPilot only (docs/real_drone.md, Frames).
 """
 
 from __future__ import annotations
@@ -19,9 +20,10 @@ from dacsac_drone.frames import VelocityCommand
 
 MAV = mavutil.mavlink
 SETPOINT_FRAMES: dict[str, int] = {
-    "body_offset_ned": MAV.MAV_FRAME_BODY_OFFSET_NED,
-    "body_ned": MAV.MAV_FRAME_BODY_NED,
+    "body_ned": MAV.MAV_FRAME_BODY_NED,                # PX4 and ArduPilot
+    "body_offset_ned": MAV.MAV_FRAME_BODY_OFFSET_NED,  # ArduPilot only: PX4 drops it
 }
+DEFAULT_SETPOINT_FRAME = "body_ned"
 # Ignore position, acceleration and yaw: only vx, vy, vz and yaw_rate are used (= 0x05C7 = 1479).
 TYPE_MASK_VELOCITY_YAW_RATE = (
     MAV.POSITION_TARGET_TYPEMASK_X_IGNORE | MAV.POSITION_TARGET_TYPEMASK_Y_IGNORE

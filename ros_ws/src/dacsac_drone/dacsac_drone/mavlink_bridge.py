@@ -13,8 +13,8 @@ best-effort sensor-data readers (qos_profile_sensor_data), so either kind of con
 
 MAVLink (pymavlink, one connection `mavlink_url`):
   out  SET_POSITION_TARGET_LOCAL_NED at setpoint_rate (>= 10 Hz, from a timer, whatever cmd_vel does),
-       frame MAV_FRAME_BODY_OFFSET_NED (or BODY_NED), type_mask 0x05C7: vx, vy, vz, yaw_rate only,
-       FRD signs (vx = x, vy = -y, vz = -z, yaw_rate = -wz)
+       frame MAV_FRAME_BODY_NED (8; the one PX4 and ArduPilot both accept), type_mask 0x05C7:
+       vx, vy, vz, yaw_rate only, FRD signs (vx = x, vy = -y, vz = -z, yaw_rate = -wz)
   out  HEARTBEAT at 1 Hz as MAV_TYPE_ONBOARD_CONTROLLER
   in   HEARTBEAT, LOCAL_POSITION_NED, ATTITUDE or ATTITUDE_QUATERNION from target_system/component
 
@@ -55,7 +55,7 @@ from dacsac_drone.frames import (
     odometry_from_ned,
     quaternion_from_euler,
 )
-from dacsac_drone.link import MAV, SETPOINT_FRAMES, MavlinkLink, validate_url
+from dacsac_drone.link import DEFAULT_SETPOINT_FRAME, MAV, SETPOINT_FRAMES, MavlinkLink, validate_url
 from dacsac_drone.safety import Geofence, Mode, SafetyConfig, SafetyGate
 
 HEARTBEAT_PERIOD_S = 1.0
@@ -75,7 +75,8 @@ PARAMETERS: ParameterTable = {
                          int_range(0, 255), True),
     "setpoint_rate": (20.0, "Hz at which setpoints stream (PX4 offboard needs > 2 Hz)",
                       float_range(10.0, 100.0), True),
-    "setpoint_frame": ("body_offset_ned", "MAVLink velocity frame: body_offset_ned | body_ned", {}, True),
+    "setpoint_frame": (DEFAULT_SETPOINT_FRAME, "MAVLink velocity frame: body_ned (PX4 and ArduPilot) | "
+                       "body_offset_ned (ArduPilot only; PX4 drops it)", {}, True),
     "stream_in_hold": (True, "in hold, stream zero-velocity setpoints (true) or heartbeats only", {}, True),
     "cmd_timeout": (0.5, "s without cmd_vel after which the bridge commands zero velocity",
                     float_range(0.05, 5.0), True),
