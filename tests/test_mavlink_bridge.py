@@ -281,3 +281,35 @@ def test_shipped_yaml_lists_every_parameter_with_its_default() -> None:
 
     shipped = yaml.safe_load(PARAMS_FILE.read_text())["/**"]["ros__parameters"]
     assert shipped == {name: default for name, (default, _, _, _) in PARAMETERS.items()}
+
+
+@pytest.mark.parametrize(("frame", "takes_it"), [("body_ned", True), ("body_offset_ned", False)])
+def test_px4_takes_only_the_default_frame(ros_env: dict[str, str], tmp_path: Path, frame: str,
+                                          takes_it: bool) -> None:
+    """The bridge's hold stream against the simulated PX4: BODY_NED (8) is taken and lets the pilot
+    switch to OFFBOARD; BODY_OFFSET_NED (9) is dropped with a STATUSTEXT and OFFBOARD stays refused."""
+    from dacsac_drone.vehicle import SimulatedVehicle, VehicleConfig
+
+    port = free_udp_port()
+    params = {"mavlink_url": f"udpin:127.0.0.1:{port}", "setpoint_rate": RATE_HZ, "setpoint_frame": frame}
+    proc = NodeProcess(node_command("dacsac_drone", "mavlink_bridge"), PARAMS_FILE, params, ros_env,
+                       tmp_path / "bridge.log", f"/frame_test_{os.getpid()}")
+    vehicle = SimulatedVehicle(VehicleConfig(f"udpout:127.0.0.1:{port}", autopilot="px4"))
+    try:
+        vehicle.wait_for(lambda: len(vehicle.setpoints) >= 20, 30, "20 setpoints from the bridge")
+        with vehicle.lock:
+            frames = {s.msg.coordinate_frame for s in vehicle.setpoints}
+            accepted = [s.accepted for s in vehicle.setpoints]
+        assert frames == {MAV.MAV_FRAME_BODY_NED if takes_it else MAV.MAV_FRAME_BODY_OFFSET_NED}
+        assert all(accepted) if takes_it else not any(accepted)
+        result = vehicle.pilot_mode("OFFBOARD")
+        if takes_it:
+            assert result == MAV.MAV_RESULT_ACCEPTED and vehicle.mode == "OFFBOARD"
+        else:
+            assert result == MAV.MAV_RESULT_TEMPORARILY_REJECTED and vehicle.mode == "POSCTL"
+            vehicle.wait_for(lambda: any("frame 9 unsupported" in t for _, t in vehicle.statustexts), 5,
+                             "PX4's STATUSTEXT")
+        assert proc.alive(), proc.output()
+    finally:
+        vehicle.close()
+        proc.stop()
