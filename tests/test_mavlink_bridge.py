@@ -1,8 +1,10 @@
-"""mavlink_bridge as a real process against a fake autopilot made here with pymavlink on 127.0.0.1.
+"""mavlink_bridge as a real process against the simulated vehicle (dacsac_drone.vehicle) on 127.0.0.1.
 
-The fake autopilot (a thread) sends HEARTBEAT, LOCAL_POSITION_NED and ATTITUDE at 50 Hz to the
-bridge's udpin port and records every SET_POSITION_TARGET_LOCAL_NED and HEARTBEAT it hears back.
-The test process is the ROS side: cmd_vel, emergency_stop, the enable service, odom, /diagnostics.
+The vehicle speaks MAVLink as PX4 or ArduPilot Copter (their frame, mode, arming and failsafe rules)
+to the bridge's udpin port; the test process is the ROS side (cmd_vel from a 20 Hz timer, like a
+running policy, emergency_stop, the enable service, odom, /diagnostics) and the pilot (the
+vehicle's pilot_mode / pilot_arm). Every wait is for an event: a diagnostic value, a number of
+setpoints the vehicle received, a mode.
 """
 
 from __future__ import annotations
@@ -12,14 +14,16 @@ import math
 import os
 import socket
 import subprocess
-import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 import yaml
+from dacsac_drone.autopilots import ArduPilotConfig, Px4Config
+from dacsac_drone.vehicle import ReceivedSetpoint, SimulatedVehicle, VehicleConfig
+from dacsac_drone.vehicle_dynamics import DynamicsConfig
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
@@ -34,9 +38,14 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 PARAMS_FILE = REPO_ROOT / "ros_ws" / "src" / "dacsac_drone" / "config" / "mavlink_bridge.yaml"
 MAV = mavutil.mavlink
 RATE_HZ = 20.0
+ZERO = (0.0, 0.0, 0.0, 0.0)
 # fence in odom ENU: x (East) in [-5, 5], y (North) in [-5, 5], z in [0.5, 3]
 FENCE = {"fence_x_min": -5.0, "fence_x_max": 5.0, "fence_y_min": -5.0, "fence_y_max": 5.0,
          "altitude_min": 0.5, "altitude_max": 3.0, "fence_horizon": 1.0}
+WIDE_FENCE = {"fence_x_min": -50.0, "fence_x_max": 50.0, "fence_y_min": -50.0, "fence_y_max": 50.0,
+              "altitude_max": 20.0}
+BRIDGE = {"setpoint_rate": RATE_HZ, "autopilot_timeout": 1.0, "diagnostics_period": 0.2,
+          "enable_ramp": 0.5, "stop_stream_after": 1.0, **FENCE}
 
 
 def free_udp_port() -> int:
@@ -45,53 +54,16 @@ def free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
-class FakeAutopilot:
-    """A PX4-like peer: system 1 component 1, telemetry from mutable NED state, records setpoints."""
-
-    def __init__(self, port: int) -> None:
-        url = f"udpout:127.0.0.1:{port}"
-        self.conn = mavutil.mavlink_connection(url, source_system=1, source_component=1)
-        self.position_ned = [3.0, 1.0, -1.5]   # 3 m north, 1 m east, 1.5 m up
-        self.velocity_ned = [0.5, 0.0, -0.2]
-        self.attitude = [0.1, 0.05, 0.3]       # roll, pitch, yaw (FRD in NED), rad
-        self.rates = [0.01, 0.02, 0.03]        # p, q, r about FRD, rad/s
-        self.heartbeats_on = True
-        self.setpoints: list[tuple[float, Any]] = []
-        self.heartbeats: list[tuple[float, Any]] = []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        t0 = time.monotonic()
-        next_hb = 0.0
-        while not self._stop.is_set():
-            now = time.monotonic()
-            ms = int(1000 * (now - t0))
-            if self.heartbeats_on and now >= next_hb:
-                self.conn.mav.heartbeat_send(MAV.MAV_TYPE_QUADROTOR, MAV.MAV_AUTOPILOT_PX4,
-                                             MAV.MAV_MODE_FLAG_SAFETY_ARMED, 0, MAV.MAV_STATE_ACTIVE)
-                next_hb = now + 0.5
-            self.conn.mav.attitude_send(ms, *self.attitude, *self.rates)
-            self.conn.mav.local_position_ned_send(ms, *self.position_ned, *self.velocity_ned)
-            while (msg := self.conn.recv_msg()) is not None:
-                if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
-                    self.setpoints.append((time.monotonic(), msg))
-                elif msg.get_type() == "HEARTBEAT":
-                    self.heartbeats.append((time.monotonic(), msg))
-            self._stop.wait(0.02)
-
-    def since(self, t: float) -> list[Any]:
-        return [m for ts, m in list(self.setpoints) if ts >= t]
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2)
-        self.conn.close()
+def body_velocity(vehicle: SimulatedVehicle) -> tuple[float, float, float]:
+    """The vehicle's NED velocity in its heading-aligned FRD body frame (m/s)."""
+    with vehicle.lock:
+        (vn, ve, vd), yaw = vehicle.state.velocity, vehicle.state.yaw
+    return (math.cos(yaw) * vn + math.sin(yaw) * ve, -math.sin(yaw) * vn + math.cos(yaw) * ve, vd)
 
 
-def velocity(sp: Any) -> tuple[float, float, float, float]:
-    return (sp.vx, sp.vy, sp.vz, sp.yaw_rate)
+def velocity(sp: ReceivedSetpoint) -> tuple[float, float, float, float]:
+    m = sp.msg
+    return (m.vx, m.vy, m.vz, m.yaw_rate)
 
 
 def euler(q: Any) -> tuple[float, float, float]:
@@ -103,7 +75,7 @@ def euler(q: Any) -> tuple[float, float, float]:
 
 
 class Operator(Participant):
-    """The ROS side: cmd_vel and emergency_stop publishers, enable client, odom and diagnostics."""
+    """The ROS side: a cmd_vel timer (the policy), emergency_stop, the enable client, odom, diagnostics."""
 
     def __init__(self, domain_id: int, namespace: str) -> None:
         super().__init__(domain_id, "operator", namespace)
@@ -114,6 +86,12 @@ class Operator(Participant):
         self.cmd_pub = self.node.create_publisher(TwistStamped, "cmd_vel", reliable(10))
         self.estop_pub = self.node.create_publisher(Bool, "emergency_stop", reliable(1, latched=True))
         self.enable_client = self.node.create_client(SetBool, "enable")
+        self.policy: tuple[float, float, float, float] | None = None  # what the timer publishes
+        self.node.create_timer(1.0 / RATE_HZ, self._publish_policy)
+
+    def _publish_policy(self) -> None:
+        if self.policy is not None:
+            self.command(*self.policy)
 
     def enable(self, on: bool) -> SetBool.Response:
         future = self.enable_client.call_async(SetBool.Request(data=on))
@@ -127,139 +105,228 @@ class Operator(Participant):
         msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z, msg.twist.angular.z = vx, vy, vz, wz
         self.cmd_pub.publish(msg)
 
-    def stream(self, seconds: float, *cmd: float) -> float:
-        """Publish cmd_vel at 20 Hz for `seconds`; returns the monotonic time of the last publish."""
-        end = time.monotonic() + seconds
-        last = time.monotonic()
-        while time.monotonic() < end:
-            self.command(*cmd)
-            last = time.monotonic()
-            self.spin_for(0.05)
-        return last
-
     def diag(self) -> dict[str, str]:
         name = self.node.get_namespace() + "/mavlink_bridge"
         ours = [s for m in self.diags for s in m.status if s.hardware_id == name]
         return {kv.key: kv.value for kv in ours[-1].values} if ours else {}
 
+    def wait_diag(self, key: str, value: str, timeout: float = 10) -> None:
+        self.spin_until(lambda: self.diag().get(key) == value, timeout, f"diagnostics {key} = {value}")
+
+    def wait_setpoints(self, vehicle: SimulatedVehicle, since: float, count: int,
+                       timeout: float = 10) -> list[ReceivedSetpoint]:
+        """Spin until the vehicle has `count` setpoints received after `since`; returns them."""
+        self.spin_until(lambda: len(vehicle.setpoints_since(since)) >= count, timeout,
+                        f"{count} setpoints at the vehicle")
+        return vehicle.setpoints_since(since)
+
+
+class Flight:
+    """One bridge process, one simulated vehicle on its port, one operator; all stopped at the end."""
+
+    def __init__(self, ros_env: dict[str, str], tmp_path: Path, autopilot: str, vehicle: dict[str, Any],
+                 params: dict[str, Any]) -> None:
+        self.port = free_udp_port()
+        self.namespace = f"/mavlink_test_{os.getpid()}_{autopilot}"
+        params = {"mavlink_url": f"udpin:127.0.0.1:{self.port}", **BRIDGE, **params}
+        self.proc = NodeProcess(node_command("dacsac_drone", "mavlink_bridge"), PARAMS_FILE, params, ros_env,
+                                tmp_path / "bridge.log", self.namespace)
+        self.autopilot, self.vehicle_kwargs = autopilot, vehicle
+        self.vehicle = self.new_vehicle()
+        self.op = Operator(int(ros_env["ROS_DOMAIN_ID"]), self.namespace)
+
+    def new_vehicle(self) -> SimulatedVehicle:
+        config = VehicleConfig(f"udpout:127.0.0.1:{self.port}", self.autopilot, heartbeat_rate_hz=4.0,
+                               **self.vehicle_kwargs)
+        return SimulatedVehicle(config)
+
+    def engage(self, mode: str) -> float:
+        """Policy on, pilot switches to `mode` (OFFBOARD / GUIDED), enable; returns the enable time."""
+        op, vehicle = self.op, self.vehicle
+        op.wait_diag("link_alive", "true", 20)
+        op.wait_setpoints(vehicle, time.monotonic(), 5)  # the stream the switch needs (PX4)
+        assert vehicle.pilot_mode(mode) == MAV.MAV_RESULT_ACCEPTED, vehicle.autopilot.events[-3:]
+        op.wait_diag("vehicle_mode", mode)
+        t = time.monotonic()
+        response = op.enable(True)
+        assert response.success, response.message
+        op.wait_diag("state", "enabled")
+        return t
+
+    def close(self) -> None:
+        self.op.close()
+        self.vehicle.close()
+        self.proc.stop()
+        print(f"--- bridge.log ---\n{self.proc.log.read_text()[-3000:]}")
+
 
 @pytest.fixture
-def bridge(ros_env: dict[str, str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Any]:
+def flight(ros_env: dict[str, str], tmp_path: Path,
+           monkeypatch: pytest.MonkeyPatch) -> Iterator[Callable[..., Flight]]:
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    port = free_udp_port()
-    namespace = f"/mavlink_test_{os.getpid()}"
-    params = {"mavlink_url": f"udpin:127.0.0.1:{port}", "setpoint_rate": RATE_HZ, "autopilot_timeout": 1.0,
-              "diagnostics_period": 0.2, **FENCE}
-    proc = NodeProcess(node_command("dacsac_drone", "mavlink_bridge"), PARAMS_FILE, params, ros_env,
-                       tmp_path / "bridge.log", namespace)
-    autopilot = FakeAutopilot(port)
-    operator = Operator(int(ros_env["ROS_DOMAIN_ID"]), namespace)
-    try:
-        yield proc, autopilot, operator
-    finally:
-        operator.close()
-        autopilot.close()
-        proc.stop()
-        print(f"--- bridge.log ---\n{proc.log.read_text()[-3000:]}")
+    made: list[Flight] = []
+
+    def start(autopilot: str = "px4", vehicle: dict[str, Any] | None = None, **params: Any) -> Flight:
+        made.append(Flight(ros_env, tmp_path, autopilot, vehicle or {}, params))
+        return made[-1]
+
+    yield start
+    for f in made:
+        f.close()
 
 
-def test_bridge_against_fake_autopilot(bridge: Any) -> None:
-    proc, ap, op = bridge
-    # odometry: NED (3 N, 1 E, 1.5 up), attitude (0.1, 0.05, 0.3) -> ENU (1, 3, 1.5), (0.1, -0.05, pi/2 - 0.3)
-    op.spin_until(lambda: op.odoms and op.diag(), 20, "odom and diagnostics from the bridge")
+def test_odometry_hold_stream_and_enable_rules_on_px4(flight: Any) -> None:
+    f = flight("px4", {"start_position_ned": (3.0, 1.0, -1.5), "start_yaw": 0.3}, **WIDE_FENCE)
+    op, vehicle = f.op, f.vehicle
+    # odometry: NED (3 N, 1 E, 1.5 up), heading 0.3 rad -> ENU (1, 3, 1.5), yaw pi/2 - 0.3
+    op.spin_until(lambda: op.odoms and op.diag().get("vehicle_mode") == "POSCTL", 20, "odom and diagnostics")
     odom = op.odoms[-1]
     assert (odom.header.frame_id, odom.child_frame_id) == ("odom", "base_link")
     p = odom.pose.pose.position
-    assert (p.x, p.y, p.z) == pytest.approx((1.0, 3.0, 1.5), abs=1e-6)
-    assert euler(odom.pose.pose.orientation) == pytest.approx((0.1, -0.05, math.pi / 2 - 0.3), abs=1e-6)
-    w = odom.twist.twist.angular
-    assert (w.x, w.y, w.z) == pytest.approx((0.01, -0.02, -0.03), abs=1e-6)
-    v = odom.twist.twist.linear  # (0.5, 0, -0.2) NED m/s in base_link: its length is kept
-    assert math.sqrt(v.x**2 + v.y**2 + v.z**2) == pytest.approx(math.hypot(0.5, 0.2), abs=1e-6)
+    assert (p.x, p.y, p.z) == pytest.approx((1.0, 3.0, 1.5), abs=1e-4)
+    assert euler(odom.pose.pose.orientation) == pytest.approx((0.0, 0.0, math.pi / 2 - 0.3), abs=1e-4)
+    assert op.diag()["vehicle_armed"] == "true" and op.diag()["state"] == "hold"
 
-    # hold: commands arrive, setpoints stream at 20 Hz, every one zero, frame and mask right
-    t_hold = time.monotonic()
-    op.stream(1.0, 1.0, 0.5, 0.2, 0.3)
-    held = ap.since(t_hold)
-    assert len(held) >= 15, f"{len(held)} setpoints in 1 s"
-    assert all(velocity(sp) == (0.0, 0.0, 0.0, 0.0) for sp in held), "motion before enable"
-    assert {(sp.coordinate_frame, sp.type_mask, sp.target_system, sp.target_component) for sp in held} == {
-        (MAV.MAV_FRAME_BODY_NED, 0x05C7, 1, 1)}
-    stamps = sorted(sp.time_boot_ms for sp in held)
-    gaps = sorted(b - a for a, b in itertools.pairwise(stamps))
+    # hold: setpoints stream at 20 Hz whatever the policy says, zero, frame 8, mask, target
+    op.policy = (1.0, 0.5, 0.2, 0.3)
+    held = op.wait_setpoints(vehicle, time.monotonic(), 25)
+    assert all(velocity(sp) == ZERO for sp in held), "motion before enable"
+    assert all(sp.accepted for sp in held)
+    assert {(sp.msg.coordinate_frame, sp.msg.type_mask, sp.msg.target_system, sp.msg.target_component)
+            for sp in held} == {(MAV.MAV_FRAME_BODY_NED, 0x05C7, 1, 1)}
+    gaps = sorted(b - a for a, b in itertools.pairwise(sorted(sp.msg.time_boot_ms for sp in held)))
     assert gaps[len(gaps) // 2] == pytest.approx(1000 / RATE_HZ, abs=5), "median setpoint period (ms)"
-    assert op.diag()["state"] == "hold" and op.diag()["link_alive"] == "true"
-    hbs = [m for _, m in ap.heartbeats]
-    assert hbs and {(m.type, m.autopilot) for m in hbs} == {(MAV.MAV_TYPE_ONBOARD_CONTROLLER,
-                                                               MAV.MAV_AUTOPILOT_INVALID)}
+    assert {(m.type, m.autopilot) for m in vehicle.peer_heartbeats} == {(MAV.MAV_TYPE_ONBOARD_CONTROLLER,
+                                                                         MAV.MAV_AUTOPILOT_INVALID)}
 
-    # enable -> the command goes out in FRD: vx = x, vy = -y, vz = -z, yaw_rate = -wz
-    assert op.enable(True).success
-    t_on = time.monotonic()
-    last = op.stream(0.8, 1.0, 0.5, 0.2, 0.3)
-    moving = [velocity(sp) for sp in ap.since(t_on + 0.3)]
-    assert moving and all(m == pytest.approx((1.0, -0.5, -0.2, -0.3), abs=1e-6) for m in moving), moving[:3]
+    # enable in POSCTL is refused, with the reason
+    response = op.enable(True)
+    assert not response.success and "POSCTL, not OFFBOARD" in response.message, response.message
 
-    # stale: no cmd_vel -> zero velocity 0.5 s after the last one (one setpoint period of slack)
-    op.spin_for(0.9)
-    after = [(ts - last, velocity(m)) for ts, m in list(ap.setpoints) if ts > last]
-    first_zero = next(dt for dt, vel in after if vel == (0.0, 0.0, 0.0, 0.0))
-    print(f"setpoints in hold: {len(held)} in 1 s; zero velocity {first_zero:.3f} s after the last cmd_vel")
-    assert 0.4 <= first_zero <= 0.5 + 2 / RATE_HZ + 0.05, f"stopped {first_zero:.3f} s after the last cmd_vel"
-    assert all(vel == (0.0, 0.0, 0.0, 0.0) for dt, vel in after if dt > first_zero)
-    assert op.diag()["state"] == "enabled" and op.diag()["output"] == "stale_command"
+    # OFFBOARD (the bridge's stream lets PX4 in), enable: the speed ramps up, then goes out in FRD
+    t_on = f.engage("OFFBOARD")
+    full = (1.0, -0.5, -0.2, -0.3)
+    op.spin_until(lambda: any(velocity(sp) == pytest.approx(full, abs=1e-6)
+                              for sp in vehicle.setpoints_since(t_on)), 10, "the full command at the vehicle")
+    ramp = [velocity(sp)[0] for sp in vehicle.setpoints_since(t_on)]
+    first = next(i for i, vx in enumerate(ramp) if vx > 0.0)
+    rising = ramp[first:ramp.index(1.0, first) + 1] if 1.0 in ramp else ramp[first:]
+    assert rising[0] < 0.3 and len(rising) >= 5 and rising == sorted(rising), rising
+    # the vehicle flies it: 1 m/s forward, 0.5 m/s left, 0.2 m/s up, turning left at 0.3 rad/s
+    op.spin_until(lambda: math.dist(body_velocity(vehicle), (1.0, -0.5, -0.2)) < 0.12
+                  and abs(vehicle.state.yaw_rate + 0.3) < 0.02, 10, "the commanded body velocity")
 
-    # geofence: 4.6 m north (y_max 5), facing north; forward (north) is cut, left (west) stays
-    ap.attitude = [0.0, 0.0, 0.0]
-    ap.position_ned = [4.6, 1.0, -1.5]
-    op.spin_for(0.2)
-    t_fence = time.monotonic()
-    op.stream(0.6, 1.0, 0.5, 0.0, 0.0)
-    fenced = [velocity(sp) for sp in ap.since(t_fence + 0.3)]
-    assert fenced and all(m == pytest.approx((0.0, -0.5, 0.0, 0.0), abs=1e-6) for m in fenced), fenced[:3]
-    assert int(op.diag()["fence_limited"]) > 0
-
-    # emergency stop: zero at once, enable refused, release keeps hold, re-enable moves again
-    ap.position_ned = [3.0, 1.0, -1.5]
-    op.stream(0.3, 1.0, 0.0, 0.0, 0.0)
-    op.estop_pub.publish(Bool(data=True))
-    t_stop = time.monotonic()
-    op.stream(0.5, 1.0, 0.0, 0.0, 0.0)
-    late = [velocity(sp) for sp in ap.since(t_stop + 0.15)]
-    assert late and all(m == (0.0, 0.0, 0.0, 0.0) for m in late), "moving during an emergency stop"
-    assert not op.enable(True).success
-    op.estop_pub.publish(Bool(data=False))
-    op.stream(0.3, 1.0, 0.0, 0.0, 0.0)
-    t_released = time.monotonic()
-    op.stream(0.4, 1.0, 0.0, 0.0, 0.0)
-    assert all(velocity(sp) == (0.0, 0.0, 0.0, 0.0) for sp in ap.since(t_released)), "released estop moved"
+    # the pilot takes over: hold at once; back in OFFBOARD, still hold until a new enable
+    assert vehicle.pilot_mode("POSCTL") == MAV.MAV_RESULT_ACCEPTED
+    op.wait_diag("state", "hold")
+    assert "vehicle mode POSCTL" in op.diag()["last_event"]
+    assert vehicle.pilot_mode("OFFBOARD") == MAV.MAV_RESULT_ACCEPTED
+    op.wait_diag("vehicle_mode", "OFFBOARD")
+    t_back = time.monotonic()
+    after = op.wait_setpoints(vehicle, t_back, 20)
+    assert all(velocity(sp) == ZERO for sp in after), "resumed without enable"
+    assert op.diag()["state"] == "hold"
     assert op.enable(True).success
     t_re = time.monotonic()
-    op.stream(0.5, 1.0, 0.0, 0.0, 0.0)
-    assert velocity(ap.since(t_re + 0.2)[-1]) == pytest.approx((1.0, 0.0, 0.0, 0.0), abs=1e-6)
+    op.spin_until(lambda: any(velocity(sp)[0] == pytest.approx(1.0) for sp in vehicle.setpoints_since(t_re)),
+                  10, "motion after the new enable")
 
+    # emergency stop: zero at once, enable refused; released: hold until enabled
+    op.estop_pub.publish(Bool(data=True))
+    op.wait_diag("state", "emergency_stop")
+    assert all(velocity(sp) == ZERO for sp in op.wait_setpoints(vehicle, time.monotonic(), 10))
+    assert not op.enable(True).success
+    op.estop_pub.publish(Bool(data=False))
+    op.wait_diag("state", "hold")
+
+    # disarmed (forced, as a kill switch would): enable refused
+    assert vehicle.pilot_arm(False, force=True) == MAV.MAV_RESULT_ACCEPTED
+    op.wait_diag("vehicle_armed", "false")
+    response = op.enable(True)
+    assert not response.success and "disarmed" in response.message
+    assert f.proc.alive(), f.proc.output()
+    assert op.diag()["errors"] == "0", op.diag()["last_error"]
+
+
+@pytest.mark.parametrize("policy_failure", ["silent", "zeros"])
+def test_dead_policy_escalates_to_the_px4_offboard_failsafe(flight: Any, policy_failure: str) -> None:
+    """The policy stops (silent) or its camera dies (policy_node then publishes exact zeros): hold,
+    then no setpoints, so PX4's offboard loss (COM_OF_LOSS_T) switches to AUTO.LOITER, which holds
+    position where zero velocity in OFFBOARD drifted."""
+    f = flight("px4", {"px4": Px4Config(offboard_loss_timeout_s=0.5, offboard_loss_action="hold"),
+                       "dynamics": DynamicsConfig(drift=(0.2, 0.0, 0.0))})
+    op, vehicle = f.op, f.vehicle
+    op.policy = (0.5, 0.0, 0.0, 0.0)
+    f.engage("OFFBOARD")
+    op.policy = None if policy_failure == "silent" else ZERO
+    op.wait_diag("state", "hold")
+    assert "no live cmd_vel" in op.diag()["last_event"]
+    op.wait_diag("streaming", "false")
+    op.spin_until(lambda: vehicle.mode == "AUTO.LOITER", 10, "PX4's offboard-loss failsafe")
+    with vehicle.lock:
+        t_failsafe = next(t for t, e in reversed(vehicle.autopilot.events) if "offboard lost" in e)
+        t_last = vehicle.setpoints[-1].t
+    assert t_failsafe - t_last >= 0.5
+    hold = vehicle.autopilot.target.position
+    op.spin_until(lambda: math.dist(vehicle.state.position, hold) < 0.01, 10, "the vehicle at its hold point")
+    op.spin_until(lambda: "Offboard signal lost" in op.diag().get("last_statustext", ""), 5,
+                  "PX4's STATUSTEXT in the bridge's diagnostics")
+    # the policy comes back: the stream resumes, but PX4 is in AUTO.LOITER: enable is refused
+    op.policy = (0.5, 0.0, 0.0, 0.0)
+    op.wait_diag("streaming", "true")
+    response = op.enable(True)
+    assert not response.success and "AUTO.LOITER, not OFFBOARD" in response.message
+
+
+def test_ardupilot_guided_enable_and_forwarding(flight: Any) -> None:
+    f = flight("ardupilot", {"ardupilot": ArduPilotConfig()})
+    op, vehicle = f.op, f.vehicle
+    op.policy = (0.8, 0.0, 0.0, 0.0)
+    op.wait_diag("vehicle_mode", "LOITER", 20)
+    response = op.enable(True)
+    assert not response.success and "LOITER, not GUIDED" in response.message
+    t_on = f.engage("GUIDED")
+    op.spin_until(lambda: any(sp.accepted and velocity(sp)[0] == pytest.approx(0.8)
+                              for sp in vehicle.setpoints_since(t_on)), 10, "GUIDED taking the full command")
+    op.spin_until(lambda: vehicle.state.velocity[0] > 0.75, 10, "the vehicle flying north")
     # bad input: a NaN command and a foreign frame give zero; UDP garbage is ignored; still alive
+    op.policy = None
     for frame, vx in (("base_link", math.nan), ("map", 1.0)):
         t_bad = time.monotonic()
         op.command(vx, 0.0, 0.0, 0.0, frame_id=frame)
-        op.spin_for(0.25)
-        assert velocity(ap.since(t_bad + 0.15)[-1]) == (0.0, 0.0, 0.0, 0.0), f"bad command ({frame}, {vx})"
-    ap.conn.port.sendto(b"\xfd\x09garbage" * 20, ap.conn.destination_addr)
+        assert velocity(op.wait_setpoints(vehicle, t_bad, 3)[-1]) == ZERO, f"bad command ({frame}, {vx})"
+    with vehicle.lock:
+        vehicle.conn.port.sendto(b"\xfd\x09garbage" * 20, vehicle.conn.destination_addr)
     op.spin_until(lambda: int(op.diag().get("cmd_rejected", 0)) == 2, 3, "two rejected commands")
+    assert f.proc.alive() and op.diag()["errors"] == "0", op.diag()["last_error"]
 
-    # autopilot heartbeats stop: link lost -> hold, stays hold when they return
-    ap.heartbeats_on = False
-    t_lost = time.monotonic()
-    op.stream(1.4, 1.0, 0.0, 0.0, 0.0)
-    assert velocity(ap.since(t_lost + 1.25)[-1]) == (0.0, 0.0, 0.0, 0.0)
-    op.spin_until(lambda: op.diag().get("link_alive") == "false" and op.diag().get("state") == "hold", 2,
-                  "link loss in the diagnostics")
-    ap.heartbeats_on = True
-    op.stream(0.6, 1.0, 0.0, 0.0, 0.0)
-    assert op.diag()["state"] == "hold" and op.diag()["link_alive"] == "true"
-    assert velocity(ap.since(time.monotonic() - 0.2)[-1]) == (0.0, 0.0, 0.0, 0.0)
-    assert proc.alive(), proc.output()
-    assert op.diag()["errors"] == "0", op.diag()["last_error"]
+
+def test_below_the_altitude_floor_enable_is_refused(flight: Any) -> None:
+    f = flight("ardupilot", {"start_position_ned": (0.0, 0.0, -0.4), "start_mode": "GUIDED"})
+    op = f.op
+    op.policy = (0.8, 0.0, 0.0, 0.0)
+    op.wait_diag("vehicle_mode", "GUIDED", 20)
+    op.spin_until(lambda: op.odoms, 10, "odom")
+    response = op.enable(True)
+    assert not response.success and "below the altitude floor" in response.message, response.message
+
+
+def test_link_loss_holds_and_stays_held_when_the_link_returns(flight: Any) -> None:
+    f = flight("px4")
+    op = f.op
+    op.policy = (0.5, 0.0, 0.0, 0.0)
+    f.engage("OFFBOARD")
+    op.wait_diag("output", "forwarding")
+    f.vehicle.close()  # the autopilot goes silent
+    op.wait_diag("link_alive", "false")
+    assert op.diag()["state"] == "hold"
+    f.vehicle = f.new_vehicle()  # back, in POSCTL
+    op.wait_diag("link_alive", "true")
+    assert f.vehicle.pilot_mode("OFFBOARD") == MAV.MAV_RESULT_ACCEPTED
+    op.wait_diag("vehicle_mode", "OFFBOARD")
+    t = time.monotonic()
+    assert all(velocity(sp) == ZERO for sp in op.wait_setpoints(f.vehicle, t, 10))
+    assert op.diag()["state"] == "hold"
 
 
 @pytest.mark.parametrize(("params", "needle"), [
@@ -291,7 +358,9 @@ def test_px4_takes_only_the_default_frame(ros_env: dict[str, str], tmp_path: Pat
     from dacsac_drone.vehicle import SimulatedVehicle, VehicleConfig
 
     port = free_udp_port()
-    params = {"mavlink_url": f"udpin:127.0.0.1:{port}", "setpoint_rate": RATE_HZ, "setpoint_frame": frame}
+    # no policy runs here: keep the hold stream going for the whole test (stop_stream_after)
+    params = {"mavlink_url": f"udpin:127.0.0.1:{port}", "setpoint_rate": RATE_HZ, "setpoint_frame": frame,
+              "stop_stream_after": 30.0}
     proc = NodeProcess(node_command("dacsac_drone", "mavlink_bridge"), PARAMS_FILE, params, ros_env,
                        tmp_path / "bridge.log", f"/frame_test_{os.getpid()}")
     vehicle = SimulatedVehicle(VehicleConfig(f"udpout:127.0.0.1:{port}", autopilot="px4"))

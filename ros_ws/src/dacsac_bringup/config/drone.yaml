@@ -29,7 +29,10 @@
     mavlink_url: udpin:0.0.0.0:14540   # PX4 SITL / companion link; serial: /dev/ttyACM0 with baud
     setpoint_rate: 20.0                # Hz, PX4 offboard needs > 2 Hz
     setpoint_frame: body_ned           # MAV_FRAME_BODY_NED (8): PX4 takes only 1 and 8, ArduPilot 1/7/8/9
-    cmd_timeout: 0.5                   # s without cmd_vel -> zero velocity (hover)
+    cmd_timeout: 0.5                   # s without a live cmd_vel -> hold; a new enable is needed
+    enable_ramp: 2.0                   # s from zero to full speed after an enable
+    stop_stream_after: 2.0             # s more without a live cmd_vel -> setpoints stop: PX4 COM_OF_LOSS_T /
+                                       # COM_OBL_RC_ACT (set it to Hold or Land) or ArduPilot's 3 s stop acts
     max_horizontal_speed: 1.0
     max_yaw_rate: 0.7853981633974483
     # geofence in the autopilot's local frame (ENU, metres from where it was armed): set it to your

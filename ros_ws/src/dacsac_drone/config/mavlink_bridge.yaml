@@ -13,7 +13,9 @@
     setpoint_rate: 20.0          # Hz, 10..100 (PX4 offboard needs > 2 Hz)
     setpoint_frame: body_ned     # body_ned (MAV_FRAME_BODY_NED, PX4 + ArduPilot) | body_offset_ned (ArduPilot only)
     stream_in_hold: true         # hold: stream zero-velocity setpoints (true) or only heartbeats (false)
-    cmd_timeout: 0.5             # s without cmd_vel -> zero velocity (hover)
+    cmd_timeout: 0.5             # s without a live (finite, not all-zero) cmd_vel -> hold until enabled again
+    enable_ramp: 2.0             # s: after enable the command rises from zero to full over this time
+    stop_stream_after: 2.0       # s more in hold without a live cmd_vel -> setpoints stop (autopilot failsafe)
     autopilot_timeout: 3.0       # s without an autopilot heartbeat -> link lost -> hold
     odom_timeout: 0.5            # s without LOCAL_POSITION_NED -> zero velocity
     fence_x_min: -2.0            # geofence in odom ENU (x East, y North), m

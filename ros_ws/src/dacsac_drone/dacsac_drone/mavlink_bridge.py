@@ -19,8 +19,11 @@ MAVLink (pymavlink, one connection `mavlink_url`):
   in   HEARTBEAT, LOCAL_POSITION_NED, ATTITUDE or ATTITUDE_QUATERNION from target_system/component
 
 Safety (dacsac_drone.safety): the node starts in HOLD and sends zero-velocity setpoints only (so the
-pilot can switch PX4 to OFFBOARD or ArduPilot to GUIDED and the vehicle hovers); it never arms and
-never changes the flight mode. See docs/real_drone.md for the whole chain.
+pilot can switch PX4 to OFFBOARD or ArduPilot to GUIDED); it never arms and never changes the flight
+mode. `enable` is accepted only while the vehicle's HEARTBEAT says armed and OFFBOARD / GUIDED; any
+later change of mode or arming, a lost link or a stale policy drops it back to HOLD. Without a live
+cmd_vel for cmd_timeout + stop_stream_after the setpoint stream stops, so that the autopilot's own
+offboard-loss failsafe takes over. See docs/real_drone.md for the whole chain.
 
 Every callback is guarded: an exception from one message is logged (throttled) and counted, and the
 node keeps running.
@@ -56,6 +59,7 @@ from dacsac_drone.frames import (
     quaternion_from_euler,
 )
 from dacsac_drone.link import DEFAULT_SETPOINT_FRAME, MAV, SETPOINT_FRAMES, MavlinkLink, validate_url
+from dacsac_drone.modes import status_from_heartbeat
 from dacsac_drone.safety import Geofence, Mode, SafetyConfig, SafetyGate
 
 HEARTBEAT_PERIOD_S = 1.0
@@ -82,6 +86,11 @@ PARAMETERS: ParameterTable = {
                     float_range(0.05, 5.0), True),
     "autopilot_timeout": (3.0, "s without an autopilot heartbeat before the link counts as lost (-> hold)",
                           float_range(0.5, 30.0), True),
+    "enable_ramp": (2.0, "s over which the forwarded command rises from zero to full after an enable",
+                    float_range(0.0, 10.0), True),
+    "stop_stream_after": (2.0, "s in hold without a live cmd_vel (after cmd_timeout) before setpoints "
+                          "stop, so the autopilot's offboard-loss failsafe takes over",
+                          float_range(0.0, 30.0), True),
     "odom_timeout": (0.5, "s without LOCAL_POSITION_NED before odometry counts as stale (-> zero)",
                      float_range(0.05, 5.0), True),
     "fence_x_min": (-2.0, "geofence, odom ENU x min (m)", float_range(-1e4, 1e4), True),
@@ -117,7 +126,8 @@ def safety_config(p: dict[str, Any]) -> SafetyConfig:
     fence = Geofence(p["fence_x_min"], p["fence_x_max"], p["fence_y_min"], p["fence_y_max"],
                      p["altitude_min"], p["altitude_max"], p["fence_horizon"])
     return SafetyConfig(fence, p["cmd_timeout"], p["autopilot_timeout"], p["odom_timeout"],
-                        p["max_horizontal_speed"], p["max_vertical_speed"], p["max_yaw_rate"])
+                        p["max_horizontal_speed"], p["max_vertical_speed"], p["max_yaw_rate"],
+                        p["enable_ramp"], p["stop_stream_after"])
 
 
 def _reliable(depth: int, latched: bool = False) -> QoSProfile:
@@ -155,18 +165,20 @@ class MavlinkBridge(Node):
         error = validate_parameters(self.p)
         if error:
             raise ValueError(error)
-        self.gate = SafetyGate(safety_config(self.p))
+        self.gate = SafetyGate(safety_config(self.p), time.monotonic())
         self.frame = SETPOINT_FRAMES[self.p["setpoint_frame"]]
         self.counters = {name: 0 for name in (
             "setpoints_sent", "motion_setpoints_sent", "heartbeats_sent", "heartbeats_received",
             "odom_published", "cmd_received", "cmd_rejected", "fence_limited", "mavlink_bad_data",
-            "errors")}
+            "setpoints_withheld", "statustexts_received", "errors")}
         self.last_error = ""
         self.error_loggers: dict[str, Any] = {}
         self._attitude: tuple[Quaternion, tuple[float, float, float]] | None = None
         self._autopilot = "unknown"
+        self._last_statustext = ""
         self._last_decision = self.gate.update(time.monotonic())
         self._was_link_alive = False
+        self._was_streaming = True
 
         try:
             p = self.p
@@ -238,9 +250,24 @@ class MavlinkBridge(Node):
             if msg.autopilot == MAV.MAV_AUTOPILOT_INVALID:
                 return  # a GCS or companion sharing the system id, not the autopilot
             self.counters["heartbeats_received"] += 1
-            self.gate.on_heartbeat(now)
+            status = status_from_heartbeat(msg.autopilot, msg.base_mode, msg.custom_mode)
+            if not status.same_state(self.gate.vehicle):
+                self.get_logger().info(f"vehicle: {status.autopilot} {status.mode}, "
+                                       f"{'armed' if status.armed else 'disarmed'}")
+            before = self.gate.mode
+            self.gate.on_heartbeat(now, status)
+            if self.gate.mode is not before:
+                self.get_logger().error(self.gate.last_event)
+                self._send_setpoint()  # hold now, not one setpoint period later
             self._autopilot = (f"autopilot {msg.autopilot} type {msg.type} base_mode {msg.base_mode} "
                                f"custom_mode {msg.custom_mode}")
+        elif kind == "STATUSTEXT":
+            self.counters["statustexts_received"] += 1
+            text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode(errors="replace")
+            self._last_statustext = text.rstrip("\x00")
+            if msg.severity <= MAV.MAV_SEVERITY_ERROR:
+                self.get_logger().error(f"autopilot: {self._last_statustext}",
+                                        throttle_duration_sec=LOG_THROTTLE_S)
         elif kind == "ATTITUDE":
             q = quaternion_from_euler(msg.roll, msg.pitch, msg.yaw)
             self._attitude = (q, (msg.rollspeed, msg.pitchspeed, msg.yawspeed))
@@ -287,7 +314,17 @@ class MavlinkBridge(Node):
             self.get_logger().warning(f"geofence cut the command on {','.join(decision.fenced)}",
                                       throttle_duration_sec=LOG_THROTTLE_S)
         self._last_decision = decision
-        if self.gate.mode is Mode.HOLD and not self.p["stream_in_hold"]:
+        streaming = self.gate.streaming(now)
+        if streaming != self._was_streaming:
+            self._was_streaming = streaming
+            if streaming:
+                self.get_logger().warning("live cmd_vel again: hold setpoints stream again")
+            else:
+                self.get_logger().error(
+                    f"no live cmd_vel for {self.p['cmd_timeout'] + self.p['stop_stream_after']:g} s: "
+                    "setpoints stopped, the autopilot's offboard-loss failsafe takes over")
+        if not streaming or (self.gate.mode is not Mode.ENABLED and not self.p["stream_in_hold"]):
+            self.counters["setpoints_withheld"] += 1
             return
         self.link.send_velocity(flu_to_frd_command(decision.command), self.frame)
         self.counters["setpoints_sent"] += 1
@@ -305,6 +342,7 @@ class MavlinkBridge(Node):
         now = time.monotonic()
         ages = self.gate.ages(now)
         decision = self._last_decision
+        vehicle = self.gate.vehicle
         status = DiagnosticStatus()
         status.name = f"{self.get_name()}: autopilot bridge"
         status.hardware_id = self.get_fully_qualified_name()
@@ -314,6 +352,8 @@ class MavlinkBridge(Node):
             status.level, status.message = DiagnosticStatus.WARN, "emergency stop engaged"
         elif decision.fenced or (ages["odom"] is not None and not self.gate.inside_fence()):
             status.level, status.message = DiagnosticStatus.WARN, "at or outside the geofence"
+        elif not self.gate.streaming(now):
+            status.level, status.message = DiagnosticStatus.WARN, "no live cmd_vel: setpoints stopped"
         elif self.gate.mode is Mode.HOLD:
             status.level, status.message = DiagnosticStatus.OK, "hold (zero velocity) until enabled"
         else:
@@ -323,6 +363,10 @@ class MavlinkBridge(Node):
             "output": decision.reason,
             "fenced_axes": ",".join(decision.fenced),
             "link_alive": str(self.gate.link_alive(now)).lower(),
+            "streaming": str(self.gate.streaming(now)).lower(),
+            "vehicle_mode": vehicle.mode if vehicle else "unknown",
+            "vehicle_armed": str(vehicle.armed).lower() if vehicle else "unknown",
+            "last_statustext": self._last_statustext,
             **{f"{k}_age_s": ("never" if v is None else f"{v:.3f}") for k, v in ages.items()},
             "autopilot": self._autopilot,
             "last_event": self.gate.last_event,

@@ -1,5 +1,6 @@
-"""The bridge's safety chain, ROS-free: hold/enable state, emergency stop, link and odometry
-freshness, stale commands, speed limits, geofence and altitude limits.
+"""The bridge's safety chain, ROS-free: hold/enable state, the vehicle's own mode and arming state,
+emergency stop, link and odometry freshness, stale commands, the enable ramp, speed limits, geofence
+and altitude floor, and when to stop streaming so the autopilot's failsafe takes over.
 
 All velocities here are body FLU (base_link, REP 103) in m/s and rad/s; positions are odom ENU in
 metres; times are seconds on one monotonic clock supplied by the caller (the node passes
@@ -7,13 +8,20 @@ time.monotonic()), so every rule is testable without sleeping.
 
 States (Mode):
   HOLD            the start state; only zero-velocity setpoints leave the bridge.
-  ENABLED         commands are forwarded after limits, geofence and staleness checks.
+  ENABLED         commands are forwarded after the ramp, limits, geofence and staleness checks.
   EMERGENCY_STOP  zero velocity while the emergency stop is engaged; releasing it returns to HOLD,
                   never to ENABLED: motion needs a fresh enable.
-Enabling is refused during an emergency stop, without a live autopilot link or without fresh
-odometry (the geofence could not be checked). Losing the link while ENABLED drops to HOLD.
-A command older than cmd_timeout_s gives zero velocity (hover) but keeps ENABLED, so a publisher
-that resumes resumes motion.
+Enabling is refused during an emergency stop, without a live autopilot link, unless the vehicle
+(its HEARTBEAT) is armed and in the mode that takes external setpoints (PX4 OFFBOARD, ArduPilot
+GUIDED), without fresh odometry (the geofence could not be checked) and below the altitude floor.
+ENABLED drops to HOLD, for good until the next enable, when the link is lost, when the vehicle's
+mode or armed state changes in any way (a pilot taking over and switching back needs a new enable),
+and when no live command came for cmd_timeout_s. A live command is a finite one that is not exactly
+zero on every axis: exact zeros are what policy_node publishes when its camera or odometry is stale.
+After an enable the command is scaled from 0 to full over enable_ramp_s. Below the altitude floor
+(geofence z_min) nothing moves. Without a live command for cmd_timeout_s + stop_stream_after_s the
+bridge stops streaming setpoints (streaming() is False) so that the autopilot's own offboard-loss
+failsafe takes over (docs/real_drone.md, Safety chain, says why).
 """
 
 from __future__ import annotations
@@ -23,6 +31,7 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 
 from dacsac_drone.frames import ZERO_COMMAND, Vector3, VelocityCommand
+from dacsac_drone.modes import VehicleStatus
 
 
 class Mode(StrEnum):
@@ -71,12 +80,15 @@ class SafetyConfig:
     max_horizontal_speed: float = 2.0
     max_vertical_speed: float = 1.0
     max_yaw_rate: float = 1.0471975511965976
+    enable_ramp_s: float = 2.0
+    stop_stream_after_s: float = 2.0
 
     def validate(self) -> str | None:
         for name in ("cmd_timeout_s", "link_timeout_s", "odom_timeout_s"):
             if not getattr(self, name) > 0.0:
                 return f"{name} must be > 0"
-        for name in ("max_horizontal_speed", "max_vertical_speed", "max_yaw_rate"):
+        for name in ("max_horizontal_speed", "max_vertical_speed", "max_yaw_rate", "enable_ramp_s",
+                     "stop_stream_after_s"):
             if not getattr(self, name) >= 0.0:
                 return f"{name} must be >= 0"
         return self.geofence.validate()
@@ -133,10 +145,15 @@ def apply_geofence(cmd: VelocityCommand, position: Vector3, yaw: float,
     return VelocityCommand(ve * c + vn * s, -ve * s + vn * c, world[2], cmd.yaw_rate), tuple(cut)
 
 
+def _is_live(cmd: VelocityCommand) -> bool:
+    return cmd.is_finite() and not cmd.is_zero()
+
+
 class SafetyGate:
     """The state machine between cmd_vel and the autopilot; feed it events, ask update() each tick."""
 
-    def __init__(self, config: SafetyConfig) -> None:
+    def __init__(self, config: SafetyConfig, now: float = 0.0) -> None:
+        """`now`: the start, which counts as a live command for the stream-stop rule."""
         error = config.validate()
         if error:
             raise ValueError(error)
@@ -150,10 +167,27 @@ class SafetyGate:
         self._yaw = 0.0
         self._cmd: VelocityCommand = ZERO_COMMAND
         self._cmd_t: float | None = None
+        self._live_cmd_t: float | None = None
+        self._start_t = now
+        self._enable_t = 0.0
+        self.vehicle: VehicleStatus | None = None
+        self._enabled_vehicle: VehicleStatus | None = None
 
     # events -------------------------------------------------------------------------------------
-    def on_heartbeat(self, now: float) -> None:
+    def on_heartbeat(self, now: float, status: VehicleStatus | None = None) -> None:
+        """An autopilot HEARTBEAT; `status` is what it says (armed, mode). Any change of the mode or
+        the armed flag while ENABLED drops to HOLD."""
         self._heartbeat_t = now
+        if status is None:
+            return
+        self.vehicle = status
+        if self.mode is Mode.ENABLED and not status.same_state(self._enabled_vehicle):
+            before = self._enabled_vehicle
+            if not status.armed:
+                why = "vehicle disarmed"
+            else:
+                why = f"vehicle mode {status.mode}" + (f" (was {before.mode})" if before else "")
+            self._hold(f"{why}: hold until enabled")
 
     def on_odometry(self, now: float, position: Vector3, yaw: float) -> None:
         """Vehicle position in odom ENU (m) and heading (rad, CCW from +x)."""
@@ -163,6 +197,8 @@ class SafetyGate:
         """A body FLU command arrived; a non-finite one is replaced by zero. Returns acceptance."""
         ok = cmd.is_finite()
         self._cmd, self._cmd_t = (cmd if ok else ZERO_COMMAND), now
+        if _is_live(cmd):
+            self._live_cmd_t = now
         return ok
 
     def set_emergency_stop(self, engaged: bool) -> None:
@@ -172,6 +208,9 @@ class SafetyGate:
             self.mode, self.last_event = Mode.HOLD, "emergency stop released: hold until enabled"
         self.estop = engaged
 
+    def _hold(self, event: str) -> None:
+        self.mode, self.last_event = Mode.HOLD, event
+
     def request_enable(self, now: float, enable: bool) -> tuple[bool, str]:
         """The enable service: (accepted, message)."""
         if not enable:
@@ -179,14 +218,32 @@ class SafetyGate:
                 self.mode = Mode.HOLD
             self.last_event = "disabled by request: hold"
             return True, self.last_event
-        if self.estop:
-            return False, "refused: emergency stop engaged"
-        if not self.link_alive(now):
-            return False, "refused: no autopilot heartbeat"
-        if not self.odometry_fresh(now):
-            return False, "refused: no fresh odometry (geofence cannot be checked)"
+        refusal = self._enable_refusal(now)
+        if refusal:
+            return False, f"refused: {refusal}"
         self.mode, self.last_event = Mode.ENABLED, "enabled"
+        self._enable_t, self._enabled_vehicle = now, self.vehicle
         return True, "enabled"
+
+    def _enable_refusal(self, now: float) -> str | None:
+        vehicle = self.vehicle
+        if self.estop:
+            return "emergency stop engaged"
+        if not self.link_alive(now):
+            return "no autopilot heartbeat"
+        if vehicle is None:
+            return "the autopilot's heartbeat carries no mode"
+        if not vehicle.armed:
+            return f"vehicle disarmed ({vehicle.autopilot} {vehicle.mode}); arm and take off first"
+        if not vehicle.external_control:
+            wanted = {"px4": "OFFBOARD", "ardupilot": "GUIDED"}.get(vehicle.autopilot, "OFFBOARD / GUIDED")
+            return f"vehicle in {vehicle.mode}, not {wanted}: switch the mode first, then enable"
+        if not self.odometry_fresh(now):
+            return "no fresh odometry (geofence cannot be checked)"
+        if self.below_floor():
+            return (f"below the altitude floor ({self._position[2]:.2f} m < "
+                    f"{self.config.geofence.z_min:.2f} m)")
+        return None
 
     # queries ------------------------------------------------------------------------------------
     def link_alive(self, now: float) -> bool:
@@ -195,26 +252,59 @@ class SafetyGate:
     def odometry_fresh(self, now: float) -> bool:
         return self._odom_t is not None and now - self._odom_t <= self.config.odom_timeout_s
 
+    def below_floor(self) -> bool:
+        return self._position[2] < self.config.geofence.z_min
+
     def ages(self, now: float) -> dict[str, float | None]:
-        """Seconds since the last heartbeat, odometry and command (None: never)."""
+        """Seconds since the last heartbeat, odometry, command and live command (None: never)."""
         return {name: (None if t is None else now - t) for name, t in
-                (("link", self._heartbeat_t), ("odom", self._odom_t), ("cmd", self._cmd_t))}
+                (("link", self._heartbeat_t), ("odom", self._odom_t), ("cmd", self._cmd_t),
+                 ("live_cmd", self._live_cmd_t))}
 
     def inside_fence(self) -> bool:
         return self._odom_t is not None and self.config.geofence.contains(self._position)
 
+    def _last_live(self) -> float:
+        """When the command was last live; the start and the last enable count as live,
+        so a starting bridge streams and an enable gets cmd_timeout_s to see a command."""
+        candidates = [self._start_t, self._enable_t if self.mode is Mode.ENABLED else self._start_t]
+        if self._live_cmd_t is not None:
+            candidates.append(self._live_cmd_t)
+        return max(candidates)
+
+    def streaming(self, now: float) -> bool:
+        """False once no live command came for cmd_timeout_s + stop_stream_after_s: then the bridge
+        sends no setpoints and the autopilot's offboard-loss failsafe takes over."""
+        quiet = now - self._last_live()
+        return quiet <= self.config.cmd_timeout_s + self.config.stop_stream_after_s
+
+    def ramp(self, now: float) -> float:
+        """0..1: the share of the command passed on, rising linearly over enable_ramp_s after enable."""
+        if self.config.enable_ramp_s <= 0.0:
+            return 1.0
+        return max(0.0, min(1.0, (now - self._enable_t) / self.config.enable_ramp_s))
+
     def update(self, now: float) -> Decision:
-        """The command to send at `now`, after every rule; drops to HOLD when the link is lost."""
+        """The command to send at `now`, after every rule; drops to HOLD on link loss or a stale
+        command."""
+        quiet = now - self._last_live()
         if self.mode is Mode.ENABLED and not self.link_alive(now):
-            self.mode, self.last_event = Mode.HOLD, "autopilot heartbeat lost: hold until enabled"
+            self._hold("autopilot heartbeat lost: hold until enabled")
+        elif self.mode is Mode.ENABLED and quiet > self.config.cmd_timeout_s:
+            self._hold(f"no live cmd_vel for {self.config.cmd_timeout_s:g} s: hold until enabled")
         if self.mode is Mode.EMERGENCY_STOP:
             return Decision(ZERO_COMMAND, "emergency_stop")
         if self.mode is Mode.HOLD:
             return Decision(ZERO_COMMAND, "hold")
         if not self.odometry_fresh(now):
             return Decision(ZERO_COMMAND, "stale_odometry")
+        if self.below_floor():
+            return Decision(ZERO_COMMAND, "below_altitude_floor")
         if self._cmd_t is None or now - self._cmd_t > self.config.cmd_timeout_s:
             return Decision(ZERO_COMMAND, "stale_command")
         cmd, cut = apply_geofence(clamp_command(self._cmd, self.config), self._position, self._yaw,
                                   self.config.geofence)
+        k = self.ramp(now)
+        if k < 1.0:
+            cmd = VelocityCommand(cmd.vx * k, cmd.vy * k, cmd.vz * k, cmd.yaw_rate * k)
         return Decision(cmd, "forwarding", cut)

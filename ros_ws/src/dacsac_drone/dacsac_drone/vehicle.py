@@ -7,7 +7,7 @@ follows each autopilot's rules for the messages the bridge and a ground station 
 (dacsac_drone.autopilots; sources in docs/real_drone.md):
 
   in   SET_POSITION_TARGET_LOCAL_NED, SET_MODE, COMMAND_LONG (MAV_CMD_DO_SET_MODE,
-       MAV_CMD_COMPONENT_ARM_DISARM; answered with COMMAND_ACK), HEARTBEAT (ignored)
+       MAV_CMD_COMPONENT_ARM_DISARM; answered with COMMAND_ACK), HEARTBEAT (recorded)
   out  HEARTBEAT (heartbeat_rate_hz, and at once after a mode or arming change) with base_mode /
        custom_mode / armed flag, ATTITUDE and LOCAL_POSITION_NED at rate_hz (50 Hz), STATUSTEXT
 
@@ -95,6 +95,7 @@ class SimulatedVehicle:
         self.acks: list[tuple[int, int]] = []  # (command, MAV_RESULT) sent
         self.statustexts: list[tuple[int, str]] = []  # (severity, text) sent
         self.heartbeats_sent = 0
+        self.peer_heartbeats: list[Any] = []  # HEARTBEATs of the companion computer (the bridge)
         self.errors = 0
         self.conn: Any = mavutil.mavlink_connection(
             config.url, source_system=config.system_id, source_component=config.component_id
@@ -205,6 +206,8 @@ class SimulatedVehicle:
                 self._after_change(lambda mode=mode: self.autopilot.request_mode(now, mode))
             elif kind == "COMMAND_LONG" and self._for_me(msg.target_system, msg.target_component):
                 self._command(now, msg)
+            elif kind == "HEARTBEAT":
+                self.peer_heartbeats.append(msg)
 
     def _command(self, now: float, msg: Any) -> None:
         if msg.command == MAV.MAV_CMD_DO_SET_MODE:

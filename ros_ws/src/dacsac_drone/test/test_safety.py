@@ -1,4 +1,5 @@
-"""safety: hold/enable, emergency stop latch, link loss, stale odometry and commands, limits, fence."""
+"""safety: hold/enable, the vehicle's mode and arming, emergency stop latch, link loss, stale odometry
+and commands, the enable ramp, the stream stop, limits, fence and altitude floor."""
 
 from __future__ import annotations
 
@@ -6,20 +7,34 @@ import math
 
 import pytest
 from dacsac_drone.frames import ZERO_COMMAND, VelocityCommand
+from dacsac_drone.modes import VehicleStatus
 from dacsac_drone.safety import Geofence, Mode, SafetyConfig, SafetyGate, apply_geofence, clamp_command
 
 FENCE = Geofence(x_min=0.0, x_max=10.0, y_min=-2.0, y_max=2.0, z_min=0.5, z_max=3.0, horizon_s=1.0)
 CONFIG = SafetyConfig(geofence=FENCE, cmd_timeout_s=0.5, link_timeout_s=2.0, odom_timeout_s=0.5,
-                      max_horizontal_speed=2.0, max_vertical_speed=1.0, max_yaw_rate=1.0)
+                      max_horizontal_speed=2.0, max_vertical_speed=1.0, max_yaw_rate=1.0, enable_ramp_s=0.0,
+                      stop_stream_after_s=2.0)
 CMD = VelocityCommand(1.0, 0.5, 0.2, 0.3)
+OFFBOARD = VehicleStatus("px4", True, "OFFBOARD", True, 6 << 16)
+POSCTL = VehicleStatus("px4", True, "POSCTL", False, 3 << 16)
+DISARMED = VehicleStatus("px4", False, "OFFBOARD", True, 6 << 16)
+GUIDED = VehicleStatus("ardupilot", True, "GUIDED", True, 4)
 
 
 def live_gate(t: float = 0.0, position: tuple[float, float, float] = (5.0, 0.0, 1.5),
-              yaw: float = 0.0) -> SafetyGate:
-    gate = SafetyGate(CONFIG)
-    gate.on_heartbeat(t)
+              yaw: float = 0.0, config: SafetyConfig = CONFIG) -> SafetyGate:
+    gate = SafetyGate(config)
+    gate.on_heartbeat(t, OFFBOARD)
     gate.on_odometry(t, position, yaw)
     return gate
+
+
+def keep_alive(gate: SafetyGate, t: float, cmd: VelocityCommand | None = CMD,
+               position: tuple[float, float, float] = (5.0, 0.0, 1.5)) -> None:
+    gate.on_heartbeat(t, OFFBOARD)
+    gate.on_odometry(t, position, 0.0)
+    if cmd is not None:
+        gate.on_command(t, cmd)
 
 
 def test_starts_in_hold_and_sends_zero_until_enabled() -> None:
@@ -38,7 +53,7 @@ def test_starts_in_hold_and_sends_zero_until_enabled() -> None:
 def test_enable_is_refused_without_link_or_odometry_or_during_estop() -> None:
     gate = SafetyGate(CONFIG)
     assert gate.request_enable(0.0, True) == (False, "refused: no autopilot heartbeat")
-    gate.on_heartbeat(0.0)
+    gate.on_heartbeat(0.0, OFFBOARD)
     assert gate.request_enable(0.0, True)[1].startswith("refused: no fresh odometry")
     gate.on_odometry(0.0, (5.0, 0.0, 1.5), 0.0)
     gate.set_emergency_stop(True)
@@ -46,20 +61,112 @@ def test_enable_is_refused_without_link_or_odometry_or_during_estop() -> None:
     assert gate.mode is Mode.EMERGENCY_STOP
 
 
-def test_stale_command_gives_zero_after_exactly_the_timeout_and_resumes() -> None:
+def test_enable_needs_an_armed_vehicle_in_offboard_or_guided_above_the_floor() -> None:
+    gate = live_gate()
+    gate.on_heartbeat(0.0, POSCTL)
+    ok, text = gate.request_enable(0.0, True)
+    assert not ok and text == "refused: vehicle in POSCTL, not OFFBOARD: switch the mode first, then enable"
+    gate.on_heartbeat(0.0, DISARMED)
+    ok, text = gate.request_enable(0.0, True)
+    assert not ok and text.startswith("refused: vehicle disarmed")
+    gate.on_heartbeat(0.0, VehicleStatus("ardupilot", True, "LOITER", False, 5))
+    assert gate.request_enable(0.0, True)[1].endswith("not GUIDED: switch the mode first, then enable")
+    gate.on_heartbeat(0.0, GUIDED)
+    gate.on_odometry(0.0, (5.0, 0.0, 0.4), 0.0)  # floor 0.5 m
+    ok, text = gate.request_enable(0.0, True)
+    assert not ok and text.startswith("refused: below the altitude floor")
+    gate.on_odometry(0.0, (5.0, 0.0, 1.5), 0.0)
+    assert gate.request_enable(0.0, True) == (True, "enabled") and gate.mode is Mode.ENABLED
+
+
+@pytest.mark.parametrize(("status", "needle"), [
+    (POSCTL, "vehicle mode POSCTL (was OFFBOARD)"),
+    (DISARMED, "vehicle disarmed"),
+    (VehicleStatus("px4", True, "AUTO.LOITER", False, 4 << 16 | 3 << 24), "vehicle mode AUTO.LOITER"),
+])
+def test_any_mode_change_or_disarm_drops_to_hold_for_good(status: VehicleStatus, needle: str) -> None:
+    gate = live_gate()
+    assert gate.request_enable(0.0, True)[0]
+    gate.on_command(0.1, CMD)
+    assert gate.update(0.1).command == CMD
+    gate.on_heartbeat(0.2, status)
+    assert gate.mode is Mode.HOLD and needle in gate.last_event
+    # the pilot switches back to OFFBOARD: still hold until a new enable
+    keep_alive(gate, 0.3)
+    assert gate.update(0.3).command == ZERO_COMMAND and gate.mode is Mode.HOLD
+    assert gate.request_enable(0.3, True)[0]
+    assert gate.update(0.35).command == CMD
+
+
+def test_same_heartbeat_keeps_enabled() -> None:
+    gate = live_gate()
+    gate.request_enable(0.0, True)
+    keep_alive(gate, 0.1)
+    assert gate.mode is Mode.ENABLED and gate.update(0.1).forwarding
+
+
+def test_stale_command_drops_to_hold_after_exactly_the_timeout() -> None:
     gate = live_gate()
     gate.request_enable(0.0, True)
     gate.on_command(0.0, CMD)
+    keep_alive(gate, 0.5, cmd=None)
     assert gate.update(0.5).command == CMD  # age 0.5 s: not yet stale
-    for t in (0.3, 0.5, 0.51):
-        gate.on_heartbeat(t)
-        gate.on_odometry(t, (5.0, 0.0, 1.5), 0.0)
+    keep_alive(gate, 0.51, cmd=None)
     decision = gate.update(0.51)
-    assert decision.command == ZERO_COMMAND and decision.reason == "stale_command"
-    assert gate.mode is Mode.ENABLED
-    gate.on_command(0.6, CMD)
-    gate.on_odometry(0.6, (5.0, 0.0, 1.5), 0.0)
-    assert gate.update(0.6).command == CMD
+    assert decision.command == ZERO_COMMAND and decision.reason == "hold" and gate.mode is Mode.HOLD
+    assert "no live cmd_vel" in gate.last_event
+    keep_alive(gate, 0.6)  # the policy is back: no motion without a new enable
+    assert gate.update(0.6).command == ZERO_COMMAND
+
+
+def test_an_all_zero_command_is_not_a_live_one() -> None:
+    """policy_node publishes exact zeros when its camera or odometry is stale: that ages like silence."""
+    gate = live_gate()
+    gate.request_enable(0.0, True)
+    for t in (0.0, 0.2, 0.4):
+        keep_alive(gate, t, ZERO_COMMAND)
+        assert gate.update(t).forwarding
+    keep_alive(gate, 0.6, ZERO_COMMAND)
+    assert gate.update(0.6).reason == "hold" and gate.mode is Mode.HOLD
+
+
+def test_stream_stops_after_the_hold_time_without_a_live_command_and_resumes_with_one() -> None:
+    gate = live_gate()  # the start (t = 0) counts as live
+    assert gate.streaming(2.5)
+    assert not gate.streaming(2.51)  # cmd_timeout 0.5 + stop_stream_after 2.0
+    keep_alive(gate, 3.0)
+    assert gate.streaming(3.0) and gate.streaming(5.5) and not gate.streaming(5.51)
+    keep_alive(gate, 6.0, ZERO_COMMAND)  # zeros do not keep the stream going
+    assert not gate.streaming(6.0)
+
+
+def test_enable_ramps_the_speed_up_from_zero() -> None:
+    gate = live_gate(config=SafetyConfig(geofence=FENCE, enable_ramp_s=2.0, max_yaw_rate=1.0))
+    keep_alive(gate, 10.0)
+    gate.request_enable(10.0, True)
+    scales = []
+    for t in (10.0, 10.5, 11.0, 12.0, 13.0):
+        keep_alive(gate, t)
+        d = gate.update(t)
+        scales.append(d.command.vx / CMD.vx)
+        k = scales[-1]
+        assert (d.command.vy, d.command.yaw_rate) == pytest.approx((CMD.vy * k, CMD.yaw_rate * k))
+    assert scales == pytest.approx([0.0, 0.25, 0.5, 1.0, 1.0])
+    # a new enable after hold ramps again
+    gate.request_enable(13.0, False)
+    gate.request_enable(13.0, True)
+    keep_alive(gate, 13.5)
+    assert gate.update(13.5).command.vx == pytest.approx(0.25 * CMD.vx)
+
+
+def test_below_the_altitude_floor_nothing_moves() -> None:
+    gate = live_gate()
+    gate.request_enable(0.0, True)
+    keep_alive(gate, 0.1, VelocityCommand(1.0, 0.5, 0.5, 0.3), position=(5.0, 0.0, 0.45))
+    decision = gate.update(0.1)
+    assert decision.reason == "below_altitude_floor" and decision.command == ZERO_COMMAND
+    keep_alive(gate, 0.2, VelocityCommand(1.0, 0.5, 0.5, 0.3), position=(5.0, 0.0, 0.55))
+    assert gate.update(0.2).forwarding
 
 
 def test_emergency_stop_latches_hold_until_released_and_re_enabled() -> None:
@@ -79,6 +186,7 @@ def test_emergency_stop_latches_hold_until_released_and_re_enabled() -> None:
 def test_link_loss_drops_to_hold_and_needs_a_new_enable() -> None:
     gate = live_gate()
     gate.request_enable(0.0, True)
+    gate.on_command(0.0, CMD)
     for t in (0.4, 0.8, 1.2, 1.6, 2.0, 2.4):
         gate.on_command(t, CMD)
         gate.on_odometry(t, (5.0, 0.0, 1.5), 0.0)
@@ -86,7 +194,7 @@ def test_link_loss_drops_to_hold_and_needs_a_new_enable() -> None:
     decision = gate.update(2.4)
     assert decision.reason == "hold" and gate.mode is Mode.HOLD
     assert "heartbeat lost" in gate.last_event
-    gate.on_heartbeat(2.5)
+    gate.on_heartbeat(2.5, OFFBOARD)
     assert gate.update(2.5).command == ZERO_COMMAND  # the link is back, but motion needs enable
 
 
@@ -94,7 +202,7 @@ def test_stale_odometry_stops() -> None:
     gate = live_gate()
     gate.request_enable(0.0, True)
     gate.on_command(0.55, CMD)
-    gate.on_heartbeat(0.55)
+    gate.on_heartbeat(0.55, OFFBOARD)
     assert gate.update(0.55).reason == "stale_odometry"
 
 
