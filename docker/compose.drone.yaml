@@ -5,8 +5,15 @@
 #   docker compose -f docker/compose.drone.yaml build
 #   docker compose -f docker/compose.drone.yaml up
 #
-# The policy reads the RealSense depth stream (remapped below) and odometry and publishes cmd_vel;
-# the bridge forwards it to the autopilot, which sends MAVLink to UDP port 14540 of this host.
+# The policy reads the RealSense depth stream (realsense-ros >= 4.54 names, /camera/camera/depth/...,
+# remapped below; older drivers publish /camera/depth/...) and odometry and publishes cmd_vel; the
+# bridge forwards it to the autopilot over the serial link MAVLINK_DEVICE (default /dev/ttyACM0, the
+# flight controller's USB; a TELEM port on a USB-serial adapter is /dev/ttyUSB0 or /dev/serial/by-id/...)
+# at MAVLINK_BAUD. Both services load ros_ws/src/dacsac_bringup/config/drone.yaml.
+#   MAVLINK_DEVICE=/dev/ttyUSB0 MAVLINK_BAUD=921600 docker compose -f docker/compose.drone.yaml up
+# Over UDP instead (SITL, an Ethernet flight controller): MAVLINK_URL=udpin:0.0.0.0:14540 and
+# MAVLINK_DEVICE=/dev/null (compose needs some device to pass through as /dev/mavlink; /dev/null is
+# harmless).
 # Neither service restarts by itself: after a crash in flight the autopilot's failsafe takes over,
 # and restarting the policy is the operator's decision. Why `ipc: host` / `network_mode: host`:
 # docs/docker.md.
@@ -34,10 +41,16 @@ services:
     command: [ros2, run, dacsac_policy, policy_node, --ros-args,
               --params-file, ros_ws/src/dacsac_bringup/config/drone.yaml,
               -p, "checkpoint:=models/dacsac_env12_actor.safetensors",
-              -r, "depth/image:=/camera/depth/image_rect_raw",
-              -r, "depth/camera_info:=/camera/depth/camera_info"]
+              -r, "depth/image:=/camera/camera/depth/image_rect_raw",
+              -r, "depth/camera_info:=/camera/camera/depth/camera_info"]
 
   mavlink_bridge:
     <<: *ros-node
+    devices:
+      - "${MAVLINK_DEVICE:-/dev/ttyACM0}:/dev/mavlink"   # the host's serial port, /dev/mavlink inside
+    group_add:
+      - "${MAVLINK_DEVICE_GROUP:-dialout}"   # the image's user is not root: serial ports need dialout
     command: [ros2, run, dacsac_drone, mavlink_bridge, --ros-args,
-              -p, "mavlink_url:=udpin:0.0.0.0:14540"]
+              --params-file, ros_ws/src/dacsac_bringup/config/drone.yaml,
+              -p, "mavlink_url:=${MAVLINK_URL:-/dev/mavlink}",
+              -p, "baud:=${MAVLINK_BAUD:-921600}"]

@@ -8,6 +8,7 @@ pinned with requirements/base.txt: a missing hadolint fails the test, it does no
 
 from __future__ import annotations
 
+import ast
 import itertools
 import re
 import shutil
@@ -213,6 +214,21 @@ def test_compose_train_is_sim_policy_trainer_with_runs_volume() -> None:
         assert "__ns:=/sim0" in nodes[node]["command"] and ns == "namespaces:=[sim0]"
 
 
+def _interpolated_default(value: str) -> str:
+    """What compose makes of "${VAR:-default}" pieces when VAR is unset."""
+    return re.sub(r"\$\{[A-Z_]+:-([^}]*)\}", r"\1", value)
+
+
+def _launch_constant(name: str) -> str:
+    """A module-level string constant of fly_drone.launch.py (the launch package is not importable
+    from the PyPI wheels, so the file is parsed, not run)."""
+    tree = ast.parse((REPO_ROOT / "ros_ws/src/dacsac_bringup/launch/fly_drone.launch.py").read_text())
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and [t.id for t in node.targets if isinstance(t, ast.Name)] == [name]:
+            return ast.literal_eval(node.value)
+    raise AssertionError(f"fly_drone.launch.py defines no {name}")
+
+
 def test_compose_drone_flies_the_committed_actor_on_realsense() -> None:
     data = _compose("compose.drone.yaml")
     cmds = {spec["command"][3]: spec["command"] for spec in data["services"].values()}
@@ -220,9 +236,37 @@ def test_compose_drone_flies_the_committed_actor_on_realsense() -> None:
     policy = cmds["policy_node"]
     assert "ros_ws/src/dacsac_bringup/config/drone.yaml" in policy
     assert "checkpoint:=models/dacsac_env12_actor.safetensors" in policy
-    assert "depth/image:=/camera/depth/image_rect_raw" in policy
-    assert "depth/camera_info:=/camera/depth/camera_info" in policy
-    assert "mavlink_url:=udpin:0.0.0.0:14540" in cmds["mavlink_bridge"]
+    # realsense-ros >= 4.54 names, the same as fly_drone.launch.py's default
+    camera = _launch_constant("CAMERA_DEFAULT")
+    assert camera == "/camera/camera/depth" and _launch_constant("CAMERA_BEFORE_4_54") == "/camera/depth"
+    assert f"depth/image:={camera}/image_rect_raw" in policy
+    assert f"depth/camera_info:={camera}/camera_info" in policy
+    assert "default_value=CAMERA_DEFAULT" in (REPO_ROOT / "ros_ws/src/dacsac_bringup/launch/"
+                                              "fly_drone.launch.py").read_text()
+
+
+def test_compose_drone_bridge_loads_drone_yaml_over_a_serial_device() -> None:
+    from dacsac_drone.link import DEFAULT_SETPOINT_FRAME, validate_url
+    from dacsac_drone.mavlink_bridge import PARAMETERS
+
+    spec = _compose("compose.drone.yaml")["services"]["mavlink_bridge"]
+    cmd = [str(c) for c in spec["command"]]
+    files = [v for f, v in itertools.pairwise(cmd) if f == "--params-file"]
+    assert files == ["ros_ws/src/dacsac_bringup/config/drone.yaml"], cmd
+    params = dict(_interpolated_default(v).split(":=", 1) for f, v in itertools.pairwise(cmd) if f == "-p")
+    url = params["mavlink_url"]
+    assert validate_url(url) is None, url
+    assert int(params["baud"]) > 0
+    # the URL's default is the container side of the one passed-through device
+    devices = [_interpolated_default(d) for d in spec["devices"]]
+    assert [d.split(":")[1] for d in devices] == [url] and devices[0].split(":")[0].startswith("/dev/")
+    assert spec["group_add"], "the image's non-root user needs the serial port's group"
+    # drone.yaml's bridge section: known parameters of the right types, PX4's frame
+    shipped = yaml.safe_load(_repo_path(files[0]).read_text())["/**/mavlink_bridge"]["ros__parameters"]
+    for name, value in shipped.items():
+        assert name in PARAMETERS, f"drone.yaml sets unknown bridge parameter {name}"
+        assert type(value) is type(PARAMETERS[name][0]), (name, value)
+    assert shipped["setpoint_frame"] == DEFAULT_SETPOINT_FRAME == "body_ned"
 
 
 @pytest.mark.parametrize("name", COMPOSE_FILES)

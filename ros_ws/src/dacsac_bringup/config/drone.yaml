@@ -3,7 +3,8 @@
 # names with -r (or use fly_drone.launch.py, which remaps a RealSense-style driver), e.g.
 #   ros2 run dacsac_policy policy_node --ros-args --params-file ros_ws/src/dacsac_bringup/config/drone.yaml \
 #     -p checkpoint:=models/dacsac_env12_actor.safetensors \
-#     -r depth/image:=/camera/depth/image_rect_raw -r depth/camera_info:=/camera/depth/camera_info
+#     -r depth/image:=/camera/camera/depth/image_rect_raw -r depth/camera_info:=/camera/camera/depth/camera_info
+# (realsense-ros 4.54 and later; older drivers publish /camera/depth/image_rect_raw, /camera/depth/camera_info).
 # Without remaps the node keeps its relative names: depth/image, depth/camera_info, odom, goal, cmd_vel.
 /**/policy_node:
   ros__parameters:

@@ -5,7 +5,9 @@
 
 Starts policy_node with config/drone.yaml (realtime, deterministic, best-effort sensor QoS, speed
 limits, depth/odometry timeouts), its depth topics remapped to a RealSense-style driver
-(`<camera>/image_rect_raw` 16UC1, `<camera>/camera_info`), and, unless `bridge:=false`, the
+(`<camera>/image_rect_raw` 16UC1, `<camera>/camera_info`; `camera` defaults to
+/camera/camera/depth, the names realsense-ros 4.54 and later publish; `camera:=/camera/depth` for
+older drivers), and, unless `bridge:=false`, the
 dacsac_drone mavlink_bridge, which starts in hold: nothing moves until its `enable` service is called
 (docs/real_drone.md). The camera driver and the autopilot are yours to start. The nodes get
 FASTRTPS_DEFAULT_PROFILES_FILE = config/fastdds_large_images.xml (`dds_profile:=` to change it;
@@ -22,6 +24,10 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+# realsense-ros 4.54+ puts its topics under camera_namespace/camera_name = /camera/camera
+CAMERA_DEFAULT = "/camera/camera/depth"
+CAMERA_BEFORE_4_54 = "/camera/depth"
 
 
 def _nodes(context, *_args, **_kwargs):
@@ -58,8 +64,10 @@ def generate_launch_description() -> LaunchDescription:
     return LaunchDescription([
         DeclareLaunchArgument("checkpoint", description="trainer checkpoint (.pt) or actor .safetensors"),
         DeclareLaunchArgument("params_file", default_value="", description="default: config/drone.yaml"),
-        DeclareLaunchArgument("camera", default_value="/camera/depth",
-                              description="namespace of the depth driver's image_rect_raw and camera_info"),
+        DeclareLaunchArgument("camera", default_value=CAMERA_DEFAULT,
+                              description="namespace of the depth driver's image_rect_raw and camera_info: "
+                                          f"{CAMERA_DEFAULT} (realsense-ros >= 4.54), "
+                                          f"{CAMERA_BEFORE_4_54} (older realsense-ros)"),
         DeclareLaunchArgument("bridge", default_value="true", description="start the MAVLink bridge"),
         DeclareLaunchArgument("mavlink_url", default_value="", description="override drone.yaml's URL"),
         DeclareLaunchArgument("namespace", default_value="", description="namespace of the nodes"),
