@@ -340,6 +340,10 @@ class MavlinkBridge(Node):
     @_guarded("diagnostics")
     def _publish_diagnostics(self) -> None:
         now = time.monotonic()
+        before = self.gate.mode
+        self.gate.refresh(now)  # report the state the next setpoint will be sent in
+        if self.gate.mode is not before:
+            self.get_logger().error(self.gate.last_event)
         ages = self.gate.ages(now)
         decision = self._last_decision
         vehicle = self.gate.vehicle

@@ -284,14 +284,18 @@ class SafetyGate:
             return 1.0
         return max(0.0, min(1.0, (now - self._enable_t) / self.config.enable_ramp_s))
 
-    def update(self, now: float) -> Decision:
-        """The command to send at `now`, after every rule; drops to HOLD on link loss or a stale
-        command."""
-        quiet = now - self._last_live()
-        if self.mode is Mode.ENABLED and not self.link_alive(now):
+    def refresh(self, now: float) -> None:
+        """The transitions time alone makes: ENABLED -> HOLD on link loss or a stale command."""
+        if self.mode is not Mode.ENABLED:
+            return
+        if not self.link_alive(now):
             self._hold("autopilot heartbeat lost: hold until enabled")
-        elif self.mode is Mode.ENABLED and quiet > self.config.cmd_timeout_s:
+        elif now - self._last_live() > self.config.cmd_timeout_s:
             self._hold(f"no live cmd_vel for {self.config.cmd_timeout_s:g} s: hold until enabled")
+
+    def update(self, now: float) -> Decision:
+        """The command to send at `now`, after every rule (refresh() first)."""
+        self.refresh(now)
         if self.mode is Mode.EMERGENCY_STOP:
             return Decision(ZERO_COMMAND, "emergency_stop")
         if self.mode is Mode.HOLD:
