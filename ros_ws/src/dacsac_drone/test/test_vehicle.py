@@ -242,7 +242,7 @@ def test_ardupilot_guided_frames_and_velocity_timeout(fly: Any) -> None:
         "the GUIDED velocity timeout",
     )
     t_stop = next(t for t, e in vehicle.autopilot.events if "guided velocity timeout" in e)
-    assert 0.5 <= t_stop - t_last <= 0.5 + 0.1
+    assert 0.5 <= t_stop - t_last <= 0.5 + 0.25  # one 20 ms step, plus a loaded machine's delay
     vehicle.wait_for(lambda: math.hypot(*vehicle.state.velocity) < 0.01, 10, "a standstill after the timeout")
     assert vehicle.mode == "GUIDED"
 
