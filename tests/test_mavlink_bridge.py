@@ -311,6 +311,23 @@ def test_below_the_altitude_floor_enable_is_refused(flight: Any) -> None:
     assert not response.success and "below the altitude floor" in response.message, response.message
 
 
+def test_sinking_below_the_altitude_floor_stops_everything(flight: Any) -> None:
+    """Enabled at 0.8 m, the vehicle sinks (a downward drift of PX4's velocity control) through the
+    0.5 m floor: from then on every setpoint is zero, horizontal ones too."""
+    f = flight("px4", {"start_position_ned": (0.0, 0.0, -0.8),
+                       "dynamics": DynamicsConfig(drift=(0.0, 0.0, 0.1))})
+    op, vehicle = f.op, f.vehicle
+    op.policy = (0.6, 0.0, 0.0, 0.0)
+    t_on = f.engage("OFFBOARD")
+    op.spin_until(lambda: any(velocity(sp)[0] == pytest.approx(0.6) for sp in vehicle.setpoints_since(t_on)),
+                  10, "the full command above the floor")
+    op.wait_diag("output", "below_altitude_floor", 20)
+    assert -vehicle.state.position[2] < 0.5 and op.diag()["state"] == "enabled"
+    t_below = time.monotonic()
+    below = op.wait_setpoints(vehicle, t_below, 10)
+    assert all(velocity(sp) == ZERO for sp in below), "moved below the floor"
+
+
 def test_link_loss_holds_and_stays_held_when_the_link_returns(flight: Any) -> None:
     f = flight("px4")
     op = f.op
