@@ -21,8 +21,10 @@ setup(
     maintainer_email="maintainers@dacsac.org",
     description=(
         "MAVLink bridge to a PX4 / ArduPilot autopilot: cmd_vel to velocity setpoints, "
-        "telemetry to odom, with a hold/enable, geofence and stale-command safety chain."
+        "telemetry to odom, with a hold/enable, geofence and stale-command safety chain; and a "
+        "simulated PX4 / ArduPilot vehicle speaking MAVLink to try it without an autopilot."
     ),
     license="Apache-2.0",
-    entry_points={"console_scripts": ["mavlink_bridge = dacsac_drone.mavlink_bridge:main"]},
+    entry_points={"console_scripts": ["mavlink_bridge = dacsac_drone.mavlink_bridge:main",
+                                      "sim_vehicle = dacsac_drone.vehicle:main"]},
 )

@@ -1,6 +1,7 @@
 """A simulated multirotor that speaks real MAVLink (pymavlink) as PX4 or ArduPilot Copter, ROS-free.
 
     python -m dacsac_drone.vehicle --autopilot px4 --url udpout:127.0.0.1:14540 --altitude 1.5
+    ros2 run dacsac_drone sim_vehicle --autopilot ardupilot     (the same, installed)
 
 It stands in for the flight controller in front of mavlink_bridge (which listens with udpin) and
 follows each autopilot's rules for the messages the bridge and a ground station use

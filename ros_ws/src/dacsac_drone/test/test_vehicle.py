@@ -6,9 +6,13 @@ from __future__ import annotations
 
 import itertools
 import math
+import signal
 import statistics
+import subprocess
+import sys
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -280,3 +284,43 @@ def test_telemetry_rate_at_least_30_hz(fly: Any) -> None:
         assert statistics.median(gaps) <= 1000 / 30, (kind, gaps[:10])
     lp = peer.of("LOCAL_POSITION_NED")[-1]
     assert (lp.x, lp.y, lp.z) == pytest.approx((0.0, 0.0, -1.5), abs=1e-3)
+
+
+def test_sim_vehicle_command_speaks_and_stops_on_ctrl_c() -> None:
+    """The installed `sim_vehicle` (else `python -m dacsac_drone.vehicle`) as a process."""
+    repo = Path(__file__).resolve().parents[4]
+    exe = repo / "ros_ws" / "install" / "dacsac_drone" / "lib" / "dacsac_drone" / "sim_vehicle"
+    cmd = [str(exe)] if exe.is_file() else [sys.executable, "-m", "dacsac_drone.vehicle"]
+    peer = Peer()
+    proc = subprocess.Popen(
+        [*cmd, "--autopilot", "ardupilot", "--url", f"udpout:127.0.0.1:{peer.port}", "--altitude", "2.0"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        hb = peer.heartbeat()
+        assert (
+            hb.autopilot == MAV.MAV_AUTOPILOT_ARDUPILOTMEGA
+            and mavutil.mode_mapping_acm[hb.custom_mode] == "LOITER"
+        )
+        peer.wait(lambda: peer.of("LOCAL_POSITION_NED"), 5, "a position")
+        assert peer.of("LOCAL_POSITION_NED")[-1].z == pytest.approx(-2.0)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=10)
+        peer.close()
+    assert proc.returncode == 0, out
+    assert "simulated ardupilot vehicle" in out
+
+
+def test_a_non_finite_setpoint_is_dropped_and_the_vehicle_goes_on(fly: Any) -> None:
+    vehicle, peer = fly(autopilot="px4")
+    stream(
+        peer, vehicle, 1, lambda: peer.velocity(MAV.MAV_FRAME_BODY_NED, VelocityCommand(math.nan, 0, 0, 0))
+    )
+    assert not vehicle.setpoints[-1].accepted
+    peer.wait(lambda: any("invalid" in t.text for t in peer.of("STATUSTEXT")), 5, "the STATUSTEXT")
+    peer.conn.write(b"\xfe\x09not mavlink" * 10)
+    stream(peer, vehicle, 1, lambda: peer.velocity(MAV.MAV_FRAME_BODY_NED, VelocityCommand(0.5, 0, 0, 0)))
+    assert vehicle.setpoints[-1].accepted and vehicle.errors == 0
