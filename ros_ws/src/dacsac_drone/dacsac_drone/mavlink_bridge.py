@@ -82,8 +82,8 @@ PARAMETERS: ParameterTable = {
     "setpoint_frame": (DEFAULT_SETPOINT_FRAME, "MAVLink velocity frame: body_ned (PX4 and ArduPilot) | "
                        "body_offset_ned (ArduPilot only; PX4 drops it)", {}, True),
     "stream_in_hold": (True, "in hold, stream zero-velocity setpoints (true) or heartbeats only", {}, True),
-    "cmd_timeout": (0.5, "s without cmd_vel after which the bridge commands zero velocity",
-                    float_range(0.05, 5.0), True),
+    "cmd_timeout": (0.5, "s without a live cmd_vel (finite, not all zero) after which the bridge drops "
+                    "to hold (a new enable is needed)", float_range(0.05, 5.0), True),
     "autopilot_timeout": (3.0, "s without an autopilot heartbeat before the link counts as lost (-> hold)",
                           float_range(0.5, 30.0), True),
     "enable_ramp": (2.0, "s over which the forwarded command rises from zero to full after an enable",

@@ -98,6 +98,7 @@ class SimulatedVehicle:
         self.heartbeats_sent = 0
         self.peer_heartbeats: list[Any] = []  # HEARTBEATs of the companion computer (the bridge)
         self.errors = 0
+        self.last_error = ""
         self.conn: Any = mavutil.mavlink_connection(
             config.url, source_system=config.system_id, source_component=config.component_id
         )
@@ -168,8 +169,9 @@ class SimulatedVehicle:
                         next_heartbeat = now + 1.0 / self.config.heartbeat_rate_hz
                     self._send_telemetry(now)
                     self._send_texts()
-                except Exception:  # one bad message or a full socket never ends the vehicle
+                except Exception as exc:  # one bad message or a full socket never ends the vehicle
                     self.errors += 1
+                    self.last_error = repr(exc)
                 self.lock.notify_all()
             last = now
             self._stop.wait(max(0.0, period - (time.monotonic() - now)))

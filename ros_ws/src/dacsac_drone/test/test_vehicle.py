@@ -323,4 +323,4 @@ def test_a_non_finite_setpoint_is_dropped_and_the_vehicle_goes_on(fly: Any) -> N
     peer.wait(lambda: any("invalid" in t.text for t in peer.of("STATUSTEXT")), 5, "the STATUSTEXT")
     peer.conn.write(b"\xfe\x09not mavlink" * 10)
     stream(peer, vehicle, 1, lambda: peer.velocity(MAV.MAV_FRAME_BODY_NED, VelocityCommand(0.5, 0, 0, 0)))
-    assert vehicle.setpoints[-1].accepted and vehicle.errors == 0
+    assert vehicle.setpoints[-1].accepted and vehicle.errors == 0, vehicle.last_error
