@@ -3,7 +3,8 @@
 # names with -r (or use fly_drone.launch.py, which remaps a RealSense-style driver), e.g.
 #   ros2 run dacsac_policy policy_node --ros-args --params-file ros_ws/src/dacsac_bringup/config/drone.yaml \
 #     -p checkpoint:=models/dacsac_env12_actor.safetensors \
-#     -r depth/image:=/camera/depth/image_rect_raw -r depth/camera_info:=/camera/depth/camera_info
+#     -r depth/image:=/camera/camera/depth/image_rect_raw -r depth/camera_info:=/camera/camera/depth/camera_info
+# (realsense-ros 4.54 and later; older drivers publish /camera/depth/image_rect_raw, /camera/depth/camera_info).
 # Without remaps the node keeps its relative names: depth/image, depth/camera_info, odom, goal, cmd_vel.
 /**/policy_node:
   ros__parameters:
@@ -28,7 +29,11 @@
   ros__parameters:
     mavlink_url: udpin:0.0.0.0:14540   # PX4 SITL / companion link; serial: /dev/ttyACM0 with baud
     setpoint_rate: 20.0                # Hz, PX4 offboard needs > 2 Hz
-    cmd_timeout: 0.5                   # s without cmd_vel -> zero velocity (hover)
+    setpoint_frame: body_ned           # MAV_FRAME_BODY_NED (8): PX4 takes only 1 and 8, ArduPilot 1/7/8/9
+    cmd_timeout: 0.5                   # s without a live cmd_vel -> hold; a new enable is needed
+    enable_ramp: 2.0                   # s from zero to full speed after an enable
+    stop_stream_after: 2.0             # s more without a live cmd_vel -> setpoints stop: PX4 COM_OF_LOSS_T /
+                                       # COM_OBL_RC_ACT (set it to Hold or Land) or ArduPilot's 3 s stop acts
     max_horizontal_speed: 1.0
     max_yaw_rate: 0.7853981633974483
     # geofence in the autopilot's local frame (ENU, metres from where it was armed): set it to your
