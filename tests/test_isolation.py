@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import signal
 import subprocess
 import time
@@ -42,8 +43,10 @@ def _check_clean_run(out: Path, episodes: int, output: str) -> int:
     rows = list(csv.DictReader((out / "episodes.csv").open()))
     assert len(rows) == episodes, output[-3000:]
     logs = "\n".join(p.read_text() for p in (out / "logs").glob("*.log"))
-    for sign in ("not started by this trainer", "other participant(s)"):
-        assert sign not in logs, f"{out.name}: {sign!r} in its logs"
+    assert "other participant(s)" not in logs, f"{out.name}: another stack's traffic in its logs"
+    # Episode 0 is the simulator's own, flown before the trainer's first reset: dropped in every run.
+    foreign = re.findall(r"dropped episode (\d+) \(\d+ steps\): not started by this trainer", logs)
+    assert set(foreign) <= {"0"}, f"{out.name}: dropped episodes {foreign} of another trainer"
     domain = json.loads((out / "logs" / "domain.json").read_text())
     assert domain["source"] == "domain_coordinator" and domain["reserved"] and not domain["shared"]
     assert f"ROS_DOMAIN_ID={domain['domain_id']} (domain_coordinator" in report["ros_domain"]
