@@ -647,3 +647,39 @@ def test_a_simulator_that_never_answers_reset_is_given_up(ros_env: dict[str, str
     summary = json.loads((tmp_path / "out" / "trainer_summary.json").read_text())
     assert summary["episodes"] == 0 and summary["counters"]["reset_failures"] == 3
     assert "no answer within 0.5 s" in summary["failed_simulators"]["stuck"]
+
+
+@pytest.mark.ros
+def test_a_simulator_that_goes_silent_mid_episode_is_reset_again(ros_env: dict[str, str],
+                                                                  tmp_path: Path) -> None:
+    """A simulator that accepts every reset and then publishes nothing (its messages lost): after
+    episode_silence_s the trainer drops the episode with a warning and resets again, so a lost link
+    shows in the log and ends with the time budget instead of a run that waits forever."""
+    from dacsac_interfaces.srv import Reset
+
+    fake = Participant(int(ros_env["ROS_DOMAIN_ID"]), "fake_sim", "/mute")
+    calls: list[float] = []
+
+    def accept(request, response):
+        calls.append(time.monotonic())
+        response.accepted, response.episode_id = True, len(calls)
+        return response
+
+    fake.node.create_service(Reset, "reset", accept)
+    params = _trainer_args(tmp_path, namespaces="[mute]", wait_for_policy_s=0.0, episode_silence_s=1.0,
+                           time_budget_s=6.0, episodes=3, warn_period_s=0.0)
+    trainer = NodeProcess(node_command("dacsac_trainer", "trainer_node"),
+                          REPO_ROOT / "ros_ws/src/dacsac_trainer/config/ros_test.yaml", params, ros_env,
+                          tmp_path / "trainer.log", "/")
+    try:
+        fake.spin_until(lambda: not trainer.alive(), 120, "the trainer to end at its time budget")
+        log = trainer.output()
+        assert trainer.proc.returncode == 0, log
+    finally:
+        trainer.stop()
+        fake.close()
+    silent = re.findall(r"\[mute\] no step_info for \d+ s while its episode ran", log)
+    assert len(silent) >= 2 and len(calls) == len(silent), (calls, log)  # each silence: one more reset
+    assert "time budget 6 s reached" in log
+    summary = json.loads((tmp_path / "out" / "trainer_summary.json").read_text())
+    assert summary["episodes"] == 0 and summary["counters"]["lost_episodes"] == len(silent)

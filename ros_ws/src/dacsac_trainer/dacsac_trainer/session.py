@@ -68,6 +68,9 @@ class SessionSettings:
     flush_s: float = 5.0  # hand out an episode without its missing pieces this long after its end
     reset_timeout: float = 10.0  # a reset without an answer after this long is a failed attempt (s)
     reset_retries: int = 3  # failed attempts in a row tolerated after the first; then the session fails
+    # a running episode with no step_info for this long (and no end seen) is lost: reset again (0 = off).
+    # A lockstep simulator republishes an unanswered observation every republish_timeout (2 s).
+    silence_s: float = 30.0
     max_range_m: float = 20.0  # no-return depth (m) for decoded images
 
 
@@ -131,6 +134,7 @@ class SimSession:
         self.attempts = 0  # failed reset attempts in a row
         self.reset_sent = 0.0
         self.episode_started_at = 0.0
+        self.last_step_info_at = 0.0  # when any step_info of this simulator last came
         self.failure = ""  # why the session gave up
         self._ready: list[FinishedEpisode] = []  # owned, finished, not yet handed out
         self._size_checked = False
@@ -217,6 +221,7 @@ class SimSession:
         return True
 
     def add_step_info(self, stamp: int, record: StepRecord, now: float) -> bool:
+        self.last_step_info_at = now
         if not self.assembler.add_step_info(stamp, record):
             reason = self.assembler.stats.last_reject
             if "old episode" in reason or "reported twice" in reason or "second step_info" in reason:
@@ -284,6 +289,23 @@ class SimSession:
         held, self.held = self.held, []
         for ep in held:
             self._route(ep)
+
+    def silent(self, now: float) -> bool:
+        """The running episode has sent no step_info for ``silence_s`` and its end was not seen."""
+        limit = float(self.settings.silence_s)
+        quiet_since = max(self.episode_started_at, self.last_step_info_at)
+        return (limit > 0 and self.state == RUNNING and self.end_seen is None and not self._ready
+                and now - quiet_since > limit)
+
+    def give_up_silent(self, now: float) -> None:
+        """Drop the silent running episode (its messages are lost) and ask for a new reset."""
+        quiet = now - max(self.episode_started_at, self.last_step_info_at)
+        self.owned.clear()
+        self.counters["lost_episodes"] += 1
+        self.state = STARTING
+        self.warn("silent", f"[{self.label}] no step_info for {quiet:.0f} s while its episode ran: its "
+                  "messages are lost (a DDS link down, a simulator that stopped publishing); dropped, "
+                  "resetting again")
 
     # ---------------------------------------------------------------------------- episodes out
     def poll(self, now: float) -> FinishedEpisode | None:

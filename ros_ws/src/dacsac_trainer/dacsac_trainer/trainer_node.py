@@ -148,6 +148,10 @@ PARAMETERS: ParameterTable = {
                         float_range(0.01, 3600.0), False),
     "reset_timeout": (10.0, "a reset call without an answer after this long is a failed attempt (s)",
                       float_range(0.01, 3600.0), False),
+    "episode_silence_s": (30.0, "a running episode whose simulator sent no step_info for this long, and "
+                          "whose end was not seen, is lost (its messages no longer arrive): dropped with a "
+                          "warning and the simulator reset again, instead of waiting for it forever "
+                          "(s; 0 = wait forever)", float_range(0.0, 10.0**6), False),
     "reset_retries": (3, "failed reset attempts in a row (timed out or refused) retried after the first; "
                       "then that simulator's session stops", int_range(0, 1000), False),
     "success_window": (20, "episodes in the moving success rate and mean reward", int_range(1, 100_000),
@@ -372,6 +376,7 @@ class TrainerNode(Node):
         s.first_seed = int(p["reset_seed"])
         s.flush_s, s.reset_timeout = float(p["episode_flush_s"]), float(p["reset_timeout"])
         s.reset_retries = int(p["reset_retries"])
+        s.silence_s = float(p["episode_silence_s"])
 
     def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
         """Runtime changes (the descriptors already refused read-only ones and values out of range)."""
@@ -491,6 +496,8 @@ class TrainerNode(Node):
                 link.reset_client.remove_pending_request(fut)
                 link.reset_future = None
                 self._reset_failed(link, f"no answer within {s.settings.reset_timeout:g} s")
+        if s.silent(now):
+            s.give_up_silent(now)
         if s.state == STARTING:
             self._maybe_reset(link, now)
         episode = s.poll(now)

@@ -128,6 +128,32 @@ def test_an_episode_whose_first_step_was_lost_is_given_up_and_reset_again() -> N
     assert s.poll(now=0.6).episode_id == 5
 
 
+def test_a_running_episode_gone_silent_is_given_up_and_reset_again() -> None:
+    """No step_info for silence_s while the episode runs (its end never seen): the session drops it
+    with a warning and wants a reset, instead of waiting forever; pieces that arrive meanwhile keep it,
+    and an episode whose end was seen is the flush's, not this rule's."""
+    s, warnings, _ = _session(silence_s=30.0)
+    s.set_goal(10.0, 0.0)
+    s.begin_reset(now=0.0)
+    s.reset_accepted(1, now=0.0)
+    assert not s.silent(29.0)
+    s.add_step_info(T0, StepRecord(1, 0, reward=0.0), now=20.0)  # a piece: the clock starts again
+    assert not s.silent(49.0) and s.silent(50.5)
+    s.give_up_silent(50.5)
+    assert s.state == STARTING and s.counters["lost_episodes"] == 1 and not s.owned
+    assert warnings[-1][0] == "silent" and "no step_info for 30 s" in warnings[-1][1]
+    _fly(s, 1, 2, now=51.0)  # the lost episode's pieces after all: not this session's any more
+    assert s.poll(52.0) is None
+    s.begin_reset(now=60.0)
+    s.reset_accepted(2, now=60.0)
+    _fly(s, 2, 2, t0=T0 + 10 * DT, now=61.0, skip_depth=1)  # ended, one piece missing: flush's case
+    assert not s.silent(200.0)
+    off, _, _ = _session(silence_s=0.0)
+    off.begin_reset(now=0.0)
+    off.reset_accepted(1, now=0.0)
+    assert not off.silent(10.0**6)
+
+
 def test_an_episode_that_ends_before_the_reset_answer_is_held_then_learned() -> None:
     s, _, _ = _session()
     s.set_goal(10.0, 0.0)
