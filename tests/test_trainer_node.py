@@ -609,6 +609,21 @@ def test_bad_parameters_fail_clearly(ros_env: dict[str, str], tmp_path: Path, pa
     assert not (tmp_path / "out").exists()  # refused before it wrote anything
 
 
+def _trainer_beside(fake: Participant, ros_env: dict[str, str], tmp_path: Path, what: str,
+                    **params) -> tuple[int | None, str]:
+    """A trainer_node process with ``params`` beside the test's fake simulator, spun until it exits;
+    returns its exit code and output (both stopped afterwards)."""
+    trainer = NodeProcess(node_command("dacsac_trainer", "trainer_node"),
+                          REPO_ROOT / "ros_ws/src/dacsac_trainer/config/ros_test.yaml",
+                          _trainer_args(tmp_path, **params), ros_env, tmp_path / "trainer.log", "/")
+    try:
+        fake.spin_until(lambda: not trainer.alive(), 120, what)
+        return trainer.proc.returncode, trainer.output()
+    finally:
+        trainer.stop()
+        fake.close()
+
+
 @pytest.mark.ros
 def test_a_simulator_that_never_answers_reset_is_given_up(ros_env: dict[str, str], tmp_path: Path) -> None:
     """reset_timeout 0.5 s, reset_retries 2: three calls, then the session stops and, no simulator being
@@ -627,18 +642,10 @@ def test_a_simulator_that_never_answers_reset_is_given_up(ros_env: dict[str, str
         return response
 
     fake.node.create_service(Reset, "reset", swallow)
-    params = _trainer_args(tmp_path, namespaces="[stuck]", wait_for_policy_s=0.0, reset_timeout=0.5,
-                           reset_retries=2, episodes=3, warn_period_s=0.0)
-    trainer = NodeProcess(node_command("dacsac_trainer", "trainer_node"),
-                          REPO_ROOT / "ros_ws/src/dacsac_trainer/config/ros_test.yaml", params, ros_env,
-                          tmp_path / "trainer.log", "/")
-    try:
-        fake.spin_until(lambda: not trainer.alive(), 120, "the trainer to give up")
-        log = trainer.output()
-        assert trainer.proc.returncode == 1, log
-    finally:
-        trainer.stop()
-        fake.close()
+    code, log = _trainer_beside(fake, ros_env, tmp_path, "the trainer to give up", namespaces="[stuck]",
+                                wait_for_policy_s=0.0, reset_timeout=0.5, reset_retries=2, episodes=3,
+                                warn_period_s=0.0)
+    assert code == 1, log
     assert len(calls) == 1, (calls, log)
     retries = re.findall(r"\[stuck\] no answer within 0.5 s; retrying \(attempt (\d) of 3\)", log)
     assert retries == ["2", "3"], log
@@ -666,18 +673,10 @@ def test_a_simulator_that_goes_silent_mid_episode_is_reset_again(ros_env: dict[s
         return response
 
     fake.node.create_service(Reset, "reset", accept)
-    params = _trainer_args(tmp_path, namespaces="[mute]", wait_for_policy_s=0.0, episode_silence_s=1.0,
-                           time_budget_s=6.0, episodes=3, warn_period_s=0.0)
-    trainer = NodeProcess(node_command("dacsac_trainer", "trainer_node"),
-                          REPO_ROOT / "ros_ws/src/dacsac_trainer/config/ros_test.yaml", params, ros_env,
-                          tmp_path / "trainer.log", "/")
-    try:
-        fake.spin_until(lambda: not trainer.alive(), 120, "the trainer to end at its time budget")
-        log = trainer.output()
-        assert trainer.proc.returncode == 0, log
-    finally:
-        trainer.stop()
-        fake.close()
+    code, log = _trainer_beside(fake, ros_env, tmp_path, "the trainer to end at its time budget",
+                                namespaces="[mute]", wait_for_policy_s=0.0, episode_silence_s=1.0,
+                                time_budget_s=6.0, episodes=3, warn_period_s=0.0)
+    assert code == 0, log
     silent = re.findall(r"\[mute\] no step_info for \d+ s while its episode ran", log)
     assert len(silent) >= 2 and len(calls) == len(silent), (calls, log)  # each silence: one more reset
     assert "time budget 6 s reached" in log
