@@ -145,11 +145,6 @@ class ConvSelfAttention(nn.Module):
         q, k, v = qkv.split([self.qk_dim, self.qk_dim, self.channels], dim=2)
         return q, k, v
 
-    def attention_map(self, x: torch.Tensor) -> torch.Tensor:
-        """A: (B, N, N), row i = softmax weights of every position j for output position i."""
-        q, k, _ = self.project(x)
-        return torch.softmax(q @ k.transpose(1, 2), dim=-1)
-
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         b, c, h, w = x.shape
         q, k, v = self.project(x)
@@ -201,7 +196,7 @@ class Encoder(nn.Module):
         return feat
 
 
-def _mlp(inp: int, hidden: int, out: int) -> nn.Sequential:
+def mlp(inp: int, hidden: int, out: int) -> nn.Sequential:
     return nn.Sequential(
         nn.Linear(inp, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, out)
     )
@@ -288,42 +283,3 @@ def squashed_gaussian_sample(
     normal_lp = -0.5 * eps.pow(2) - log_std - 0.5 * math.log(2 * math.pi)
     jac = 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))
     return torch.tanh(u), (normal_lp - jac).sum(dim=1)
-
-
-class Critic(nn.Module):
-    """Encoder + action -> twin Q heads (one shared encoder, SAC-AE/DrQ practice).
-
-    Continuous: q(feat, a_norm) -> (q1, q2), each (B,). Categorical: q_all(feat) -> (B, n) twice.
-    """
-
-    def __init__(self, cfg: ActorConfig) -> None:
-        super().__init__()
-        self.cfg = cfg
-        self.encoder = Encoder(cfg.encoder)
-        d = self.encoder.out_dim
-        discrete = cfg.kind == "categorical"
-        inp = d if discrete else d + cfg.action_dim
-        out = cfg.action_dim if discrete else 1
-        self.q1 = _mlp(inp, cfg.hidden_dim, out)
-        self.q2 = _mlp(inp, cfg.hidden_dim, out)
-
-    def q(self, feat: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        if self.cfg.kind == "categorical":
-            q1, q2 = self.q1(feat), self.q2(feat)
-            idx = action.long().view(-1, 1)
-            return q1.gather(1, idx).squeeze(1), q2.gather(1, idx).squeeze(1)
-        x = torch.cat([feat, action], dim=1)
-        return self.q1(x).squeeze(1), self.q2(x).squeeze(1)
-
-    def q_all(self, feat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.q1(feat), self.q2(feat)
-
-    def forward(
-        self, depth: torch.Tensor, state: torch.Tensor | None, action: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.q(self.encoder(depth, state), action)
-
-
-def build_actor(cfg: ActorConfig) -> Actor:
-    """A self-contained actor (its own encoder) as used for inference and export."""
-    return Actor(cfg)

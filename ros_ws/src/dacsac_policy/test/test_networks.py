@@ -2,13 +2,11 @@
 
 import math
 
-import numpy as np
 import torch
 from dacsac_policy.networks import (
     Actor,
     ActorConfig,
     ConvSelfAttention,
-    Critic,
     Encoder,
     EncoderConfig,
     squashed_gaussian_sample,
@@ -84,20 +82,6 @@ def test_actor_outputs_within_physical_bounds_and_shapes():
     assert a_norm.shape == (5, 2) and logp.shape == (5,)
     back = actor.to_normalized(actor.to_physical(a_norm))
     assert torch.allclose(back, a_norm, atol=1e-6)
-
-
-def test_critic_twin_heads_and_discrete_mode():
-    cfg = ActorConfig()
-    critic = Critic(cfg)
-    q1, q2 = critic(torch.rand(4, 1, 32, 32), torch.zeros(4, 2), torch.zeros(4, 2))
-    assert q1.shape == (4,) and q2.shape == (4,) and not torch.equal(q1, q2)
-    dcfg = ActorConfig(kind="categorical", n_actions=3)
-    dcritic, dactor = Critic(dcfg), Actor(dcfg)
-    feat = dcritic.encoder(torch.rand(4, 1, 32, 32), torch.zeros(4, 2))
-    q1_all, _ = dcritic.q_all(feat)
-    assert q1_all.shape == (4, 3)
-    idx = dactor(torch.rand(4, 1, 32, 32), torch.zeros(4, 2))
-    assert idx.shape == (4, 1) and set(np.unique(idx.numpy())) <= {0.0, 1.0, 2.0}
 
 
 def test_encoder_without_attention_and_sizes():

@@ -30,10 +30,6 @@ class EpisodeArrays:
     terminated: np.ndarray
     valid: np.ndarray
 
-    @property
-    def n_transitions(self) -> int:
-        return int(self.valid.sum())
-
 
 class ReplayPool:
     """Ring buffer of frames with transitions between consecutive frames."""

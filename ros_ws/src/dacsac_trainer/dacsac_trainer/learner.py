@@ -20,13 +20,12 @@ from dacsac_policy.policy import DEFAULT_FOV_DEG, EXPLORE_POLICY, EXPLORE_UNIFOR
 from dacsac_policy.preprocess import depth_to_input
 from dacsac_policy.weights import encode_weights
 
+from dacsac_trainer.action_bounds import DEFAULT_ACTION_HIGH, DEFAULT_ACTION_LOW
 from dacsac_trainer.buffers import DualPool, EpisodeArrays
 from dacsac_trainer.config import TrainConfig
 from dacsac_trainer.sac import SAC, actor_config_for
+from dacsac_trainer.sac_bc import OfflineSAC
 from dacsac_trainer.td3 import TD3
-
-DEFAULT_ACTION_LOW = (0.5, -1.0471975511965976)  # uav_sim EnvConfig defaults: m/s, rad/s (60 deg/s)
-DEFAULT_ACTION_HIGH = (2.0, 1.0471975511965976)
 
 
 @dataclass
@@ -249,7 +248,7 @@ class Learner:
         return len(self.pool) >= max(self.config.learning.min_buffer, 1)
 
     def sample_batch(self) -> dict[str, torch.Tensor]:
-        """One DEBP batch. An agent with ``uses_success_mask`` (bags/offline.py's clone term) also gets
+        """One DEBP batch. An agent with ``uses_success_mask`` (sac_bc.py's clone term) also gets
         ``bc_mask``: 1 on the rows drawn from the success pool (they come first), else 0."""
         n = self.config.sac.batch_size
         batch = self.pool.sample(n, self.rng, self.config.sac.n_step, self.config.sac.gamma)
@@ -326,8 +325,6 @@ class Learner:
         learning rates stay). Nothing to do before a pass, or when the agent already has a clone term."""
         if self.clone_weight <= 0 or getattr(self.agent, "uses_success_mask", False):
             return
-        from dacsac_trainer.bags.offline import OfflineSAC  # deferred: bags.offline imports this module
-
         agent = OfflineSAC(self.config, self.actor_config, self.gen)
         agent.load_state_dict(self.agent.state_dict())
         agent.bc_weight = self.clone_weight
@@ -420,3 +417,20 @@ def _same_obs(a: Any, b: Any) -> bool:
     if isinstance(a, dict) and isinstance(b, dict):
         return a.keys() == b.keys() and all(np.array_equal(np.asarray(a[k]), np.asarray(b[k])) for k in a)
     return np.array_equal(np.asarray(a), np.asarray(b))
+
+
+def finetune_agent(learner: Learner, offline_updates: int, cfg: TrainConfig | None = None) -> OfflineSAC:
+    """Swap the learner's SAC agent (just loaded from an offline checkpoint) for an :class:`OfflineSAC`
+    with the same state whose clone weight and critic warm-up follow ``cfg.offline`` (default: the
+    learner's config), counted from update ``offline_updates`` (where the offline phase ended)."""
+    cfg = cfg or learner.config
+    agent = OfflineSAC(cfg, learner.actor_config, learner.gen)
+    agent.load_state_dict(learner.agent.state_dict())
+    agent.bc_weight = cfg.offline.bc_weight
+    agent.q_weight = cfg.offline.q_weight
+    agent.bc_decay_updates = cfg.offline.bc_decay_updates
+    agent.bc_final_weight = cfg.offline.bc_final_weight
+    agent.critic_warmup_updates = cfg.offline.critic_warmup_updates
+    agent.online_from = int(offline_updates)
+    learner.agent = agent
+    return agent

@@ -15,11 +15,12 @@ from typing import Any
 
 import numpy as np
 import torch
-from dacsac_policy.networks import Actor, ActorConfig, Critic
+from dacsac_policy.networks import Actor, ActorConfig
 from torch import nn
 from torch.nn import functional as F
 
 from dacsac_trainer.config import TrainConfig
+from dacsac_trainer.critic import Critic
 
 
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:

@@ -9,7 +9,7 @@ episode); --order sets the obstacle order.
 
 --resume continues a checkpoint with its own config; --seed and the ``eval`` and ``offline`` sections of
 --config still apply (a new seed reseeds the learner's generators: no longer the same run bit for bit).
-A checkpoint of ``dacsac train-offline`` is fine-tuned online (bags/offline.py ``finetune_agent``: its
+A checkpoint of ``dacsac train-offline`` is fine-tuned online (learner.py ``finetune_agent``: its
 pools kept, critic warm-up, the clone term fading over ``offline.bc_decay_updates``), evaluated once
 before the first online episode (episode 0 in eval.csv), and its offline best is not carried over.
 """
@@ -32,8 +32,9 @@ from dacsac_policy.policy import Policy
 
 from dacsac_trainer.checkpoint import load_learner, save_checkpoint
 from dacsac_trainer.config import BASELINES, ConfigError, TrainConfig, load_config
-from dacsac_trainer.learner import Learner
+from dacsac_trainer.learner import Learner, finetune_agent
 from dacsac_trainer.runlog import CSV_FIELDS, EVAL_CSV, EVAL_FIELDS, RunLog, plot_rewards, smooth
+from dacsac_trainer.sac_bc import is_offline_checkpoint
 from dacsac_trainer.transition import Transition
 
 __all__ = ["CSV_FIELDS", "EVAL_FIELDS", "EpisodeResult", "HeldEvaluation", "WorldCycle",
@@ -290,8 +291,6 @@ def main(args: argparse.Namespace) -> int:
             learner.gen.manual_seed(cfg.seed)
             learner.rng = np.random.default_rng(cfg.seed)
         learner.config = learner.agent.cfg = cfg
-        from dacsac_trainer.bags.offline import finetune_agent, is_offline_checkpoint
-
         if is_offline_checkpoint(extra) and cfg.algo == "sac" and cfg.action_mode == "continuous":
             offline_updates = int(extra["offline_updates"])  # type: ignore[index]
             finetune_agent(learner, offline_updates)

@@ -83,6 +83,7 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
 
+from dacsac_trainer.action_bounds import action_bounds
 from dacsac_trainer.assembler import FinishedEpisode, StepRecord
 from dacsac_trainer.runlog import EVAL_CSV, RunLog
 from dacsac_trainer.session import FAILED, IDLE, RESETTING, STARTING, SessionSettings, SimSession
@@ -328,7 +329,7 @@ class TrainerNode(Node):
             self.get_logger().info(f"resumed from {self.checkpoint_path}: {self.learner.episodes} episodes, "
                                    f"version {self.learner.version}")
         else:
-            low, high = _action_bounds(cfg)
+            low, high = action_bounds(cfg.env)
             self.learner = Learner(cfg, low, high, max_range_m=max_range, seed=int(self.p["seed"]))
         version, payload = self.learner.actor_weights()
         episodes = int(extra.get("episode", extra.get("episodes", self.learner.episodes)))
@@ -799,20 +800,6 @@ class TrainerNode(Node):
     def close(self) -> None:
         self._worker.shutdown(wait=True)
         self.runlog.close()
-
-
-def _action_bounds(cfg: Any) -> tuple[list[float], list[float]]:
-    from dacsac_trainer.learner import DEFAULT_ACTION_HIGH, DEFAULT_ACTION_LOW
-
-    env = cfg.env or {}
-    low, high = list(DEFAULT_ACTION_LOW), list(DEFAULT_ACTION_HIGH)
-    if "v_min" in env:
-        low[0] = float(env["v_min"])
-    if "v_max" in env:
-        high[0] = float(env["v_max"])
-    if "yaw_rate_max" in env:
-        low[1], high[1] = -float(env["yaw_rate_max"]), float(env["yaw_rate_max"])
-    return low, high
 
 
 def main(args: list[str] | None = None) -> int:

@@ -309,7 +309,7 @@ def test_clone_term_on_success_rows_from_the_first_passing_evaluation(small_conf
     """learning.clone_after_pass: before a pass the agent is plain SAC; the first pass swaps in the clone-term
     SAC before the next updates, with the same networks. Its clone term moves the actor and nothing else,
     only the success pool's rows carry it, and a resume keeps it."""
-    from dacsac_trainer.bags.offline import OfflineSAC
+    from dacsac_trainer.sac_bc import OfflineSAC
 
     cfg = small_config.with_overrides({"learning": {"clone_after_pass": 0.5}})
     env = ToyCorridor()

@@ -12,16 +12,11 @@ import pytest
 import torch
 import yaml
 from dacsac_trainer import train
-from dacsac_trainer.bags.offline import (
-    OfflineSAC,
-    bc_weight_at,
-    finetune_agent,
-    offline_update,
-    save_offline_checkpoint,
-)
+from dacsac_trainer.bags.offline import offline_update, save_offline_checkpoint
 from dacsac_trainer.checkpoint import read_checkpoint
 from dacsac_trainer.config import ConfigError, TrainConfig
-from dacsac_trainer.learner import Learner
+from dacsac_trainer.learner import Learner, finetune_agent
+from dacsac_trainer.sac_bc import OfflineSAC, bc_weight_at
 from toy_env import ToyCorridor, small_overrides
 
 

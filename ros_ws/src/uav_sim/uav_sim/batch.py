@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from uav_sim.config import EnvConfig
 from uav_sim.depth import DepthCamera, make_camera
 from uav_sim.dynamics import DroneBatch, draw_noise, integrate
-from uav_sim.geometry import clearance
+from uav_sim.geometry import collides
 from uav_sim.task import OUTCOMES, Outcome, classify, heading_error, step_reward, terminal_rewards
 from uav_sim.world import World
 
@@ -92,7 +92,7 @@ class CorridorBatch:
     def _collides(self, points: NDArray[np.float64]) -> NDArray[np.bool_]:
         if self.config.collision == "pybullet":
             return self.scene.touching(points, self.world.drone_radius)
-        return clearance(self.world, points) < self.world.drone_radius
+        return collides(self.world, points)
 
     def distance(self) -> NDArray[np.float64]:
         """(N,) Euclidean distance (m) from each drone to the goal."""

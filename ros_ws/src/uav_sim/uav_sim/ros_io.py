@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from builtin_interfaces.msg import Time
 from dacsac_interfaces.msg import StepInfo
-from geometry_msgs.msg import PoseStamped, Quaternion
+from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
@@ -46,11 +46,6 @@ def ns_from_time(t: Any) -> int:
 
 def clock_msg(ns: int) -> Clock:
     return Clock(clock=time_from_ns(ns))
-
-
-def yaw_quaternion(yaw: float) -> Quaternion:
-    """Rotation about +z by yaw (rad) as a geometry_msgs/Quaternion."""
-    return Quaternion(x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw))
 
 
 def quaternion_to_matrix(q: tuple[float, float, float, float]) -> np.ndarray:

@@ -44,12 +44,12 @@ from dacsac_ros.domains import (
     stack_domain,
 )
 
+from dacsac_trainer.action_bounds import DEFAULT_ACTION_HIGH, DEFAULT_ACTION_LOW
 from dacsac_trainer.bags.recorder import RECORDER_PREFIX
 from dacsac_trainer.bags.types import WRITER_SETTLE_S, unmatched
 from dacsac_trainer.bags.writer import COMPRESSIONS
 from dacsac_trainer.launcher.config import ProcessSpec, load_stack_yaml, sim_parameters_from_train_config
 from dacsac_trainer.launcher.supervise import Supervisor, child_environment
-from dacsac_trainer.learner import DEFAULT_ACTION_HIGH, DEFAULT_ACTION_LOW
 
 NS = 1_000_000_000
 DEFAULT_STACK = Path(__file__).resolve().parents[2] / "config" / "make_train.yaml"

@@ -17,7 +17,7 @@ unchanged.
 
 The result is an ordinary checkpoint (``checkpoint.pt`` and ``best.pt`` of the periodic evaluation,
 both with the pools, ``extra["offline_updates"]`` marking them offline): ``dacsac eval`` flies it,
-``dacsac train --resume`` fine-tunes it online (:func:`finetune_agent`): the offline data stays in the
+``dacsac train --resume`` fine-tunes it online (``learner.finetune_agent``): the offline data stays in the
 DEBP pools, the first ``offline.critic_warmup_updates`` online updates train the critic only, and the
 clone term (on the success pool's rows, offline and online arrivals alike) goes linearly from
 ``offline.bc_weight`` to ``offline.bc_final_weight`` over ``offline.bc_decay_updates`` online updates
@@ -40,10 +40,10 @@ import torch
 from dacsac_trainer.bags.reader import BagError, EpisodeReader
 from dacsac_trainer.bags.tools import add_drone_arguments, drone_rules
 from dacsac_trainer.checkpoint import save_checkpoint
-from dacsac_trainer.config import TrainConfig, load_config
+from dacsac_trainer.config import load_config
 from dacsac_trainer.learner import Learner
 from dacsac_trainer.runlog import RunLog
-from dacsac_trainer.sac import SAC
+from dacsac_trainer.sac_bc import OfflineSAC
 
 ALGOS = ("sac-bc", "sac")
 OFFLINE_FIELDS = [
@@ -57,100 +57,6 @@ OFFLINE_FIELDS = [
     "eval_reward",
     "seconds",
 ]
-
-
-def bc_weight_at(weight: float, decay_updates: int, online_updates: int, final: float = 0.0) -> float:
-    """The clone term's weight at online update ``online_updates`` (0, 1, ...) after an offline phase:
-    ``weight`` going linearly to ``final`` over ``decay_updates`` updates, then ``final``
-    (``decay_updates`` 0: ``final`` at once)."""
-    if decay_updates <= 0 or online_updates >= decay_updates:
-        return float(final)
-    frac = max(0, online_updates) / decay_updates
-    return float(weight) + (float(final) - float(weight)) * frac
-
-
-class OfflineSAC(SAC):
-    """SAC whose actor step adds the clone term on the batch rows flagged ``bc_mask`` (module doc).
-
-    SAC's own actor step runs unchanged; two hooks add to it: ``_actor_features`` keeps the features
-    the actor head reads, ``_step`` adds ``bc_weight * mean|Q| / q_weight * BC`` to the actor loss. That
-    is TD3+BC's ``lam Q - BC`` divided by ``lam`` (Adam is invariant to the scale of a loss), with mean|Q|
-    a running mean over the critic's recent batches.
-
-    Offline (``online_from`` None) the weight is ``bc_weight`` throughout. Online (``online_from`` = the
-    update count the offline phase ended at) it is :func:`bc_weight_at` of the online updates so far,
-    and the first ``critic_warmup_updates`` online updates skip the actor and temperature steps."""
-
-    uses_success_mask = True  # Learner.sample_batch adds bc_mask
-    bc_weight = 1.0
-    q_weight = 2.5
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        self._q_scale: float | None = None
-        self._afeat: torch.Tensor | None = None
-        self._bc = 0.0
-        self.online_from: int | None = None
-        self.bc_decay_updates = 0
-        self.bc_final_weight = 0.0
-        self.critic_warmup_updates = 0
-
-    def online_updates(self) -> int:
-        return 0 if self.online_from is None else self.updates - self.online_from
-
-    def current_bc_weight(self) -> float:
-        if self.online_from is None:
-            return self.bc_weight
-        u = self.online_updates()
-        return bc_weight_at(self.bc_weight, self.bc_decay_updates, u, self.bc_final_weight)
-
-    def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
-        self._batch = batch
-        self._bc = 0.0
-        weight = self.current_bc_weight()
-        stats = super().update(batch)
-        q = abs(stats["q_mean"])
-        self._q_scale = max(q, 1e-3) if self._q_scale is None else 0.99 * self._q_scale + 0.01 * q
-        stats["bc_loss"] = self._bc
-        stats["bc_weight"] = weight
-        return stats
-
-    def _update_actor(
-        self, obs: torch.Tensor, st: torch.Tensor | None, feat: torch.Tensor
-    ) -> dict[str, float]:
-        if self.online_from is not None and self.online_updates() < self.critic_warmup_updates:
-            return {}  # online critic warm-up: the actor keeps its offline policy
-        return super()._update_actor(obs, st, feat)
-
-    def state_dict(self) -> dict[str, Any]:
-        d = super().state_dict()
-        d["bc_q_scale"] = -1.0 if self._q_scale is None else float(self._q_scale)
-        return d
-
-    def load_state_dict(self, d: dict[str, Any]) -> None:
-        super().load_state_dict(d)
-        q = float(d.get("bc_q_scale", -1.0))
-        self._q_scale = None if q < 0 else q
-
-    def _actor_features(
-        self, obs: torch.Tensor, state: torch.Tensor | None, critic_feat: torch.Tensor
-    ) -> torch.Tensor:
-        self._afeat = super()._actor_features(obs, state, critic_feat)
-        return self._afeat
-
-    def _step(self, opt: torch.optim.Optimizer, loss: torch.Tensor, params: list[Any]) -> None:
-        weight = self.current_bc_weight()
-        if opt is self.actor_opt and weight > 0 and self._afeat is not None:
-            batch = self._batch
-            err = (
-                (self.actor.deterministic(self._afeat) - self.actor.to_normalized(batch["action"])) ** 2
-            ).sum(1)
-            mask = batch.get("bc_mask")
-            bc = err.mean() if mask is None else (err * mask).sum() / mask.sum().clamp_min(1.0)
-            self._bc = float(bc.detach())
-            q_scale = 1.0 if self._q_scale is None else max(self._q_scale, 1e-3)
-            loss = loss + weight * q_scale / self.q_weight * bc
-        super()._step(opt, loss, params)
 
 
 def load_bags(learner: Learner, bags: list[Path], rules: Any, force_drone: bool = False) -> dict[str, Any]:
@@ -198,28 +104,6 @@ def save_offline_checkpoint(
     info = {**(extra or {}), "episode": 0, "offline_updates": int(offline_updates)}
     info.update(rewards=[], successes=[])
     return save_checkpoint(learner, path, include_buffers=True, extra=info)
-
-
-def is_offline_checkpoint(extra: dict[str, Any] | None) -> bool:
-    """A checkpoint written by train-offline (or by a fine-tuning run resumed from one)."""
-    return bool(extra) and "offline_updates" in extra  # type: ignore[operator]
-
-
-def finetune_agent(learner: Learner, offline_updates: int, cfg: TrainConfig | None = None) -> OfflineSAC:
-    """Swap the learner's SAC agent (just loaded from an offline checkpoint) for an :class:`OfflineSAC`
-    with the same state whose clone weight and critic warm-up follow ``cfg.offline`` (default: the
-    learner's config), counted from update ``offline_updates`` (where the offline phase ended)."""
-    cfg = cfg or learner.config
-    agent = OfflineSAC(cfg, learner.actor_config, learner.gen)
-    agent.load_state_dict(learner.agent.state_dict())
-    agent.bc_weight = cfg.offline.bc_weight
-    agent.q_weight = cfg.offline.q_weight
-    agent.bc_decay_updates = cfg.offline.bc_decay_updates
-    agent.bc_final_weight = cfg.offline.bc_final_weight
-    agent.critic_warmup_updates = cfg.offline.critic_warmup_updates
-    agent.online_from = int(offline_updates)
-    learner.agent = agent
-    return agent
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

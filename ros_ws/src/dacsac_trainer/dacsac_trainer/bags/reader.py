@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from dacsac_trainer.action_bounds import DEFAULT_ACTION_HIGH, DEFAULT_ACTION_LOW
 from dacsac_trainer.assembler import FinishedEpisode, StepRecord
 from dacsac_trainer.bags.types import NS_TOPICS, WEIGHTS_TYPE, split_topic, typestore
 from dacsac_trainer.session import SessionSettings, SimSession
@@ -268,9 +269,9 @@ class DroneRules:
         """Outcome of the step that ended at ``pos`` (priority as uav_sim.task.classify)."""
         collided = event
         if self.collision_kind == "world":
-            from uav_sim.geometry import clearance
+            from uav_sim.geometry import collides
 
-            collided = bool(clearance(self._world, pos[None])[0] < self._world.drone_radius)
+            collided = bool(collides(self._world, pos[None])[0])
         elif self.collision_kind == "depth" and depth is not None:
             valid = depth[np.isfinite(depth) & (depth > 0)]
             collided = bool(valid.size and valid.min() < float(self.collision_arg))
@@ -539,8 +540,6 @@ class EpisodeReader:
         force_drone: bool = False,
         flush_s: float = 2.0,
     ) -> None:
-        from dacsac_trainer.learner import DEFAULT_ACTION_HIGH, DEFAULT_ACTION_LOW
-
         self.bags = [Path(b) for b in bags]
         self.low = np.asarray(DEFAULT_ACTION_LOW if action_low is None else action_low, np.float32)
         self.high = np.asarray(DEFAULT_ACTION_HIGH if action_high is None else action_high, np.float32)
