@@ -11,11 +11,12 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+from dacsac_ros.stamps import NS_PER_S, stamp_to_ns
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-NS = 1_000_000_000
+NS = NS_PER_S
 
 
 def node_command(package: str, executable: str) -> list[str]:
@@ -29,9 +30,7 @@ def reliable(depth: int, latched: bool = False) -> QoSProfile:
     return QoSProfile(depth=depth, reliability=QoSReliabilityPolicy.RELIABLE, durability=durability)
 
 
-def stamp_ns(stamp: Any) -> int:
-    """builtin_interfaces/Time as integer nanoseconds."""
-    return int(stamp.sec) * NS + int(stamp.nanosec)
+stamp_ns = stamp_to_ns  # builtin_interfaces/Time as integer nanoseconds (dacsac_ros.stamps)
 
 
 class NodeProcess:

@@ -326,7 +326,7 @@ def test_ros_io_odometry_twist_is_in_the_body_frame_and_camera_info_matches_the_
     twist = odom.twist.twist
     assert (twist.linear.x, twist.linear.y, twist.linear.z) == pytest.approx((speed, 0.0, 0.2), abs=1e-9)
     assert twist.angular.z == pytest.approx(0.3) and odom.pose.pose.orientation.z == pytest.approx(quat[2])
-    assert ros_io.ns_from_time(odom.header.stamp) == 5 * NS + 7
+    assert stamp_ns(odom.header.stamp) == 5 * NS + 7
     # K projects each pixel's ray (uav_sim's corner sampling) onto that pixel's integer coordinates
     cam = CameraConfig(width=40, height=24, hfov_deg=70.0)
     k = ros_io.camera_info_msg(40, 24, 70.0, ros_io.time_from_ns(0)).k

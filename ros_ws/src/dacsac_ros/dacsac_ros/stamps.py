@@ -1,11 +1,13 @@
-"""Stamps as integer nanoseconds (the key the nodes pair messages by) and yaw from a quaternion."""
+"""Stamps as integer nanoseconds (the key the nodes pair messages by) and yaw from a quaternion.
+
+ROS-free: it reads and makes the fields of a builtin_interfaces/Time (``sec``, ``nanosec``) of any
+object that has them (an rclpy message, a rosbags one, a test's), so the bag readers, which run
+without rclpy, share it with the nodes."""
 
 from __future__ import annotations
 
 import math
 from typing import Any
-
-from builtin_interfaces.msg import Time
 
 NS_PER_S = 1_000_000_000
 
@@ -15,15 +17,16 @@ def stamp_to_ns(stamp: Any) -> int:
     return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
 
 
-def ns_to_stamp(ns: int) -> Time:
-    """builtin_interfaces/Time of integer nanoseconds (>= 0; Time's sec is int32)."""
+def stamp_fields(ns: int) -> tuple[int, int]:
+    """(sec, nanosec) of a builtin_interfaces/Time for integer nanoseconds (>= 0; Time's sec is int32):
+    ``Time(sec=..., nanosec=...)`` of them is the stamp."""
     ns = int(ns)
     if ns < 0:
         raise ValueError(f"a stamp cannot be negative, got {ns} ns")
     sec, nanosec = divmod(ns, NS_PER_S)
     if sec >= 2**31:
         raise ValueError(f"stamp {ns} ns overflows builtin_interfaces/Time (int32 seconds)")
-    return Time(sec=sec, nanosec=nanosec)
+    return sec, nanosec
 
 
 def yaw_from_quaternion(q: Any) -> float:

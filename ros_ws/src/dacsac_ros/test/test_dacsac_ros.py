@@ -41,16 +41,19 @@ def test_reliable_and_latched_qos() -> None:
 
 @pytest.mark.parametrize("ns", [0, 1, 999_999_999, 1_000_000_000, 1_700_000_000_123_456_789])
 def test_stamp_round_trip(ns: int) -> None:
-    stamp = stamps.ns_to_stamp(ns)
+    from builtin_interfaces.msg import Time
+
+    sec, nanosec = stamps.stamp_fields(ns)
+    stamp = Time(sec=sec, nanosec=nanosec)
     assert 0 <= stamp.nanosec < stamps.NS_PER_S
     assert stamps.stamp_to_ns(stamp) == ns
 
 
 def test_stamp_limits() -> None:
     with pytest.raises(ValueError, match="negative"):
-        stamps.ns_to_stamp(-1)
+        stamps.stamp_fields(-1)
     with pytest.raises(ValueError, match="int32"):
-        stamps.ns_to_stamp(2**31 * stamps.NS_PER_S)
+        stamps.stamp_fields(2**31 * stamps.NS_PER_S)
 
 
 @pytest.mark.parametrize("yaw", [0.0, 0.3, -1.2, math.pi / 2, 3.0, -3.0])

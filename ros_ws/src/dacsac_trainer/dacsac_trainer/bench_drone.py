@@ -42,6 +42,7 @@ from dacsac_ros.domains import (
     child_domain_environment,
     stack_domain,
 )
+from dacsac_ros.stamps import stamp_to_ns
 
 REPO_ROOT = Path(__file__).resolve().parents[4]
 DRONE_YAML = REPO_ROOT / "ros_ws" / "src" / "dacsac_bringup" / "config" / "drone.yaml"
@@ -137,7 +138,7 @@ def _run(args: argparse.Namespace, domain: int, base_env: dict[str, str]) -> dic
     answers: list[tuple[float, int, float, float]] = []  # receive time, stamp, v, w
 
     def on_cmd(msg: TwistStamped) -> None:
-        stamp = int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
+        stamp = stamp_to_ns(msg.header.stamp)
         answers.append((time.monotonic(), stamp, msg.twist.linear.x, msg.twist.angular.z))
 
     node.create_subscription(TwistStamped, "cmd_vel", on_cmd, QoSProfile(depth=100))

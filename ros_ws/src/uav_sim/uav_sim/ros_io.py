@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from builtin_interfaces.msg import Time
 from dacsac_interfaces.msg import StepInfo
+from dacsac_ros.stamps import stamp_fields
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
@@ -23,7 +24,6 @@ from sensor_msgs.msg import CameraInfo, Image
 
 from uav_sim.task import Outcome
 
-NS_PER_S = 1_000_000_000
 # by name, not by enum order: the message constants are the contract
 _OUTCOME_CODE = {
     Outcome.RUNNING.value: StepInfo.OUTCOME_RUNNING,
@@ -35,13 +35,9 @@ _OUTCOME_CODE = {
 
 
 def time_from_ns(ns: int) -> Time:
-    """builtin_interfaces/Time from integer nanoseconds."""
-    return Time(sec=int(ns // NS_PER_S), nanosec=int(ns % NS_PER_S))
-
-
-def ns_from_time(t: Any) -> int:
-    """Integer nanoseconds of a builtin_interfaces/Time (or anything with sec and nanosec)."""
-    return int(t.sec) * NS_PER_S + int(t.nanosec)
+    """builtin_interfaces/Time from integer nanoseconds (dacsac_ros.stamps checks the range)."""
+    sec, nanosec = stamp_fields(ns)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def clock_msg(ns: int) -> Clock:

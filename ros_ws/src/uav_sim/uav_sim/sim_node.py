@@ -49,7 +49,7 @@ from dacsac_ros.graph import ForeignTrafficWatch
 from dacsac_ros.params import ParameterTable, declare_parameters, float_range, int_range, set_parameters
 from dacsac_ros.qos import latched_qos, reliable_qos
 from dacsac_ros.spin import run_node
-from dacsac_ros.stamps import stamp_to_ns
+from dacsac_ros.stamps import NS_PER_S, stamp_to_ns
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
@@ -149,11 +149,11 @@ class SimNode(Node):
         low = np.asarray(self.env.action_space.low, dtype=np.float64)
         high = np.asarray(self.env.action_space.high, dtype=np.float64)
         self._bounds = (low, high)
-        self._period_ns = round(float(self.p["control_period"]) * ros_io.NS_PER_S)
+        self._period_ns = round(float(self.p["control_period"]) * NS_PER_S)
         start = float(self.p["start_time"])
         if start < 0.0:
             start = 1.0 if self.p["mode"] == "lockstep" else time.time()
-        self._clock_ns = round(start * ros_io.NS_PER_S)
+        self._clock_ns = round(start * NS_PER_S)
         self._lockstep = self.p["mode"] == "lockstep"
         self._last_warn: dict[str, float] = {}
         self.episode_id = 0

@@ -43,6 +43,7 @@ from dacsac_ros.domains import (
     requested_domain,
     stack_domain,
 )
+from dacsac_ros.stamps import stamp_to_ns
 
 from dacsac_trainer.action_bounds import DEFAULT_ACTION_HIGH, DEFAULT_ACTION_LOW
 from dacsac_trainer.bags.recorder import RECORDER_PREFIX
@@ -206,7 +207,7 @@ class Collector:
             return
         if int(msg.episode_id) != d.episode_id:
             return
-        key = int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
+        key = stamp_to_ns(msg.header.stamp)
         new = key not in d.seen
         if new:  # the simulator republishes an unanswered observation with its stamp
             d.seen.add(key)
@@ -239,7 +240,7 @@ class Collector:
     def _on_policy(self, d: SimDriver, msg: Any) -> None:
         if d.mode != "policy" or (d.episode_id is None and not d.reset_pending):
             return
-        key = int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
+        key = stamp_to_ns(msg.header.stamp)
         v, w = float(msg.twist.linear.x), float(msg.twist.angular.z)
         if v == 0.0 and w == 0.0:
             return  # the policy has no action (no weights yet, bad image): the simulator republishes
@@ -253,7 +254,7 @@ class Collector:
 
     def _answer(self, d: SimDriver, stamp: Any, v: float, w: float) -> None:
         """Send the policy's command (plus noise) for the observation ``stamp`` of the driven episode."""
-        key = int(stamp.sec) * NS + int(stamp.nanosec)
+        key = stamp_to_ns(stamp)
         prev = d.answered.get(key)
         if prev is not None:
             v, w = prev  # a republished observation gets the same command

@@ -40,13 +40,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from dacsac_ros.stamps import NS_PER_S, stamp_to_ns, yaw_from_quaternion
 
 from dacsac_trainer.action_bounds import DEFAULT_ACTION_HIGH, DEFAULT_ACTION_LOW
 from dacsac_trainer.assembler import FinishedEpisode, StepRecord
 from dacsac_trainer.bags.types import NS_TOPICS, WEIGHTS_TYPE, split_topic, typestore
 from dacsac_trainer.session import SessionSettings, SimSession
 
-NS = 1_000_000_000
+NS = NS_PER_S
 OUTCOME_NAMES = {0: "running", 1: "collision", 2: "arrived", 3: "height_overrun", 4: "max_steps"}
 _SPLIT_RE = re.compile(r"_(\d+)\.mcap$")
 
@@ -316,14 +317,8 @@ class ReadStats:
     mode: dict[str, str] = field(default_factory=dict)  # ns -> stack | drone
 
 
-def _yaw(q: Any) -> float:
-    from dacsac_ros.stamps import yaw_from_quaternion
-
-    return yaw_from_quaternion(q)
-
-
 def _stamp(header: Any) -> int:
-    return int(header.stamp.sec) * NS + int(header.stamp.nanosec)
+    return stamp_to_ns(header.stamp)
 
 
 class _DroneStream:
@@ -713,7 +708,7 @@ class EpisodeReader:
             )
         elif rel == "odom":
             p = msg.pose.pose
-            session.add_odom(stamp, p.position.x, p.position.y, _yaw(p.orientation))
+            session.add_odom(stamp, p.position.x, p.position.y, yaw_from_quaternion(p.orientation))
         elif rel == "goal":
             session.set_goal(msg.pose.position.x, msg.pose.position.y)
         elif rel == "cmd_vel":
@@ -739,7 +734,8 @@ class EpisodeReader:
             d.add_frame(raw.log_time, stamp, msg)
         elif rel == "odom":
             p = msg.pose.pose.position
-            d.add_odom(stamp, np.array([p.x, p.y, p.z], dtype=np.float64), _yaw(msg.pose.pose.orientation))
+            d.add_odom(stamp, np.array([p.x, p.y, p.z], dtype=np.float64),
+                       yaw_from_quaternion(msg.pose.pose.orientation))
         elif rel == "goal":
             p = msg.pose.position
             d.goal_from_bag = (float(p.x), float(p.y), float(p.z))
