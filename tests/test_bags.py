@@ -93,7 +93,8 @@ def collected(tmp_path_factory) -> Path:
 
 
 def test_collect_bag_matches_an_independent_reader(collected: Path) -> None:
-    from dacsac_trainer.bags.reader import EpisodeReader, iter_raw
+    from dacsac_trainer.bags.raw import iter_raw
+    from dacsac_trainer.bags.reader import EpisodeReader
 
     meta = yaml.safe_load((collected / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["storage_identifier"] == "mcap" and meta["version"] == 9
@@ -132,7 +133,8 @@ def test_collect_bag_matches_an_independent_reader(collected: Path) -> None:
 
 
 def test_drone_mode_recomputes_the_simulators_rewards(collected: Path) -> None:
-    from dacsac_trainer.bags.reader import DroneRules, EpisodeReader
+    from dacsac_trainer.bags.drone import DroneRules
+    from dacsac_trainer.bags.reader import EpisodeReader
 
     stack = {
         ep.transitions[0].obs["depth"].tobytes(): ep for _ns, ep in EpisodeReader([collected]).episodes()
@@ -195,7 +197,7 @@ def test_offline_training_gives_a_checkpoint_eval_flies(collected: Path, tmp_pat
 
 
 def test_killed_recorder_bag_is_readable_and_reindexable(tmp_path: Path, ros_env: dict[str, str]) -> None:
-    from dacsac_trainer.bags.reader import BagReport, iter_raw
+    from dacsac_trainer.bags.raw import BagReport, iter_raw
     from dacsac_trainer.bags.tools import reindex
 
     sys.path.insert(0, str(Path(__file__).parent))

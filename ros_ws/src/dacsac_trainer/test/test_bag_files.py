@@ -11,7 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from dacsac_trainer.bags.reader import BagError, BagReport, DroneRules, EpisodeReader, iter_raw
+from dacsac_trainer.bags.drone import DroneRules
+from dacsac_trainer.bags.raw import BagError, BagReport, iter_raw
+from dacsac_trainer.bags.reader import EpisodeReader
 from dacsac_trainer.bags.tools import bag_summary, reindex
 from dacsac_trainer.bags.types import bag_qos, typestore
 from dacsac_trainer.bags.writer import BagWriter
@@ -177,7 +179,7 @@ def test_missing_topic_unknown_type_and_backward_stamps(tmp_path: Path) -> None:
     assert s["topics"]["/s/broken"]["count"] == 1
     assert any("no depth/image topic" in p and str(bag) in p for p in s["problems"])
     assert any("odd_0.mcap, topic /s/broken: unknown type: my_pkg/msg/Broken" in p for p in s["problems"])
-    from dacsac_trainer.bags.reader import decode
+    from dacsac_trainer.bags.raw import decode
 
     thing = next(m for m in iter_raw(bag) if m.topic == "/s/thing")
     assert decode(thing).a == 7  # a type the store lacked, registered from the definition in the file

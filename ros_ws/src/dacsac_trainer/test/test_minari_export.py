@@ -9,8 +9,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from dacsac_trainer.bags.drone import DroneRules
 from dacsac_trainer.bags.minari_export import dataset_id_for, export_minari, unbroken_runs
-from dacsac_trainer.bags.reader import DroneRules, EpisodeReader
+from dacsac_trainer.bags.reader import EpisodeReader
 from dacsac_trainer.bags.tools import add_export_arguments, export_main
 from dacsac_trainer.transition import Transition
 from test_bag_files import drone_bag

@@ -21,7 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from dacsac_trainer.bags.reader import EpisodeReader, iter_raw
+from dacsac_trainer.bags.raw import iter_raw
+from dacsac_trainer.bags.reader import EpisodeReader
 from dacsac_trainer.bags.types import bag_qos, typestore
 from dacsac_trainer.bags.writer import COMPRESSIONS, BagWriter
 

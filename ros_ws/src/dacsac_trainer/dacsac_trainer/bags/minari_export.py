@@ -44,7 +44,9 @@ from typing import Any
 import numpy as np
 
 from dacsac_trainer.assembler import FinishedEpisode
-from dacsac_trainer.bags.reader import BagError, DroneRules, EpisodeReader
+from dacsac_trainer.bags.drone import DroneRules
+from dacsac_trainer.bags.raw import BagError
+from dacsac_trainer.bags.reader import EpisodeReader
 from dacsac_trainer.transition import Transition
 
 NAMESPACE = "dacsac"

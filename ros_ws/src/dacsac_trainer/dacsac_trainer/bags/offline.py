@@ -37,7 +37,8 @@ from typing import Any
 
 import torch
 
-from dacsac_trainer.bags.reader import BagError, EpisodeReader
+from dacsac_trainer.bags.raw import BagError
+from dacsac_trainer.bags.reader import EpisodeReader
 from dacsac_trainer.bags.tools import add_drone_arguments, drone_rules
 from dacsac_trainer.checkpoint import save_checkpoint
 from dacsac_trainer.config import load_config

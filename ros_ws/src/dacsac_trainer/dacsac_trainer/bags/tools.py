@@ -21,7 +21,9 @@ from typing import Any
 
 import numpy as np
 
-from dacsac_trainer.bags.reader import BagError, BagReport, DroneRules, EpisodeReader, bag_files, iter_raw
+from dacsac_trainer.bags.drone import DroneRules
+from dacsac_trainer.bags.raw import BagError, BagReport, bag_files, iter_raw
+from dacsac_trainer.bags.reader import EpisodeReader
 
 
 # ----------------------------------------------------------------------------------- shared options
