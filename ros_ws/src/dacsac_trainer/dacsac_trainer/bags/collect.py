@@ -30,11 +30,9 @@ import signal
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from dacsac_ros.domains import (
     NoFreeDomainError,
     StackDomain,
@@ -43,35 +41,15 @@ from dacsac_ros.domains import (
     requested_domain,
     stack_domain,
 )
-from dacsac_ros.stamps import stamp_to_ns
 
-from dacsac_trainer.action_bounds import DEFAULT_ACTION_HIGH, DEFAULT_ACTION_LOW
+from dacsac_trainer.bags.collector import Collector
 from dacsac_trainer.bags.recorder import RECORDER_PREFIX
-from dacsac_trainer.bags.types import WRITER_SETTLE_S, unmatched
+from dacsac_trainer.bags.types import WRITER_SETTLE_S
 from dacsac_trainer.bags.writer import COMPRESSIONS
 from dacsac_trainer.launcher.config import ProcessSpec, load_stack_yaml, sim_parameters_from_train_config
 from dacsac_trainer.launcher.supervise import Supervisor, child_environment
 
-NS = 1_000_000_000
 DEFAULT_STACK = Path(__file__).resolve().parents[2] / "config" / "make_train.yaml"
-
-
-@dataclass
-class SimDriver:
-    """What the driver knows about one simulator."""
-
-    ns: str
-    episode_id: int | None = None  # the episode it started and waits to end
-    mode: str = "policy"
-    steps: int = 0
-    reward: float = 0.0
-    reset_pending: bool = False
-    answered: dict[int, tuple[float, float]] = field(default_factory=dict)  # stamp -> command sent
-    seen: set[int] = field(default_factory=set)  # stamps of step_info already counted
-    # policy answers to observations whose step_info has not shown them to be of the driven episode yet
-    early: dict[int, tuple[Any, float, float]] = field(default_factory=dict)  # stamp -> (stamp msg, v, w)
-    held: list[Any] = field(default_factory=list)  # step_info that came while a reset was unanswered
-    finished: bool = False
 
 
 def recorder_spec(
@@ -98,177 +76,6 @@ def recorder_spec(
         },
         stop_grace_s=20.0,
     )
-
-
-class Collector:
-    """The rclpy side: reset clients, command relay, step_info bookkeeping for every namespace."""
-
-    def __init__(
-        self,
-        node: Any,
-        namespaces: list[str],
-        episodes: int,
-        relay: bool,
-        noise: float,
-        random_share: float,
-        seed: int,
-        world: str,
-        order: str,
-    ) -> None:
-        from dacsac_interfaces.msg import StepInfo
-        from dacsac_interfaces.srv import Reset
-        from geometry_msgs.msg import TwistStamped
-        from rclpy.qos import QoSProfile, QoSReliabilityPolicy
-
-        self.node, self.episodes, self.relay, self.noise = node, int(episodes), relay, float(noise)
-        self.random_share = float(random_share)
-        self.rng = np.random.default_rng(seed)
-        self.world, self.order = world, order
-        self.low = np.asarray(DEFAULT_ACTION_LOW, np.float64)
-        self.high = np.asarray(DEFAULT_ACTION_HIGH, np.float64)
-        self.twist_t = TwistStamped
-        self.reset_t = Reset
-        self.started = 0
-        self.done: list[dict[str, Any]] = []
-        self.first_seed = seed
-        qos = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
-        self.sims: dict[str, SimDriver] = {}
-        self.pubs: dict[str, Any] = {}
-        self.clients: dict[str, Any] = {}
-        self.subs: list[Any] = []  # step_info (and policy/cmd_vel) subscriptions
-        for k, ns in enumerate(namespaces):
-            d = self.sims[ns] = SimDriver(ns)
-            self.pubs[ns] = node.create_publisher(TwistStamped, f"/{ns}/cmd_vel", 10)
-            self.clients[ns] = node.create_client(Reset, f"/{ns}/reset")
-            self.subs.append(
-                node.create_subscription(
-                    StepInfo, f"/{ns}/step_info", lambda m, d=d: self._on_step(d, m), qos
-                )
-            )
-            if relay:
-                self.subs.append(
-                    node.create_subscription(
-                        TwistStamped, f"/{ns}/policy/cmd_vel", lambda m, d=d: self._on_policy(d, m), qos
-                    )
-                )
-            d.seed = seed + 1000 * k  # type: ignore[attr-defined]
-
-    # ---------------------------------------------------------------------------------- resets
-    def ready(self) -> bool:
-        """Every reset service is up and every step_info / policy command publisher is matched."""
-        return all(c.service_is_ready() for c in self.clients.values()) and all(
-            s.get_publisher_count() > 0 for s in self.subs
-        )
-
-    def unrecorded(self, matched: dict[str, int]) -> list[str]:
-        """Topics the recorder has not matched a publisher on yet (``matched``: its last event)."""
-        return unmatched(matched, list(self.sims))
-
-    def start_next(self, d: SimDriver) -> None:
-        if self.started >= self.episodes:
-            d.finished = True
-            return
-        self.started += 1
-        d.reset_pending = True
-        d.mode = "random" if (not self.relay or self.rng.random() < self.random_share) else "policy"
-        req = self.reset_t.Request(world=self.world, obstacle_order=self.order, seed=-1)
-        if getattr(d, "seed", None) is not None:
-            req.seed, d.seed = int(d.seed), None  # type: ignore[attr-defined]
-        fut = self.clients[d.ns].call_async(req)
-        fut.add_done_callback(lambda f, d=d: self._reset_done(d, f))
-
-    def _reset_done(self, d: SimDriver, fut: Any) -> None:
-        d.reset_pending = False
-        held, d.held = d.held, []
-        res = fut.result()
-        if res is None or not res.accepted:
-            self.node.get_logger().error(f"[{d.ns}] reset refused: {getattr(res, 'message', '')}")
-            self.started -= 1
-            self.start_next(d)
-            return
-        # Only the answer says which episode the reset started: a step 0 that came before it may be the
-        # simulator's own episode 0 republished while it waited, which must never be answered.
-        d.episode_id, d.steps, d.reward, d.answered, d.seen = int(res.episode_id), 0, 0.0, {}, set()
-        for msg in held:
-            self._on_step(d, msg)
-
-    # -------------------------------------------------------------------------------- commands
-    def _send(self, d: SimDriver, stamp: Any, v: float, w: float) -> None:
-        msg = self.twist_t()
-        msg.header.stamp = stamp
-        msg.header.frame_id = "base_link"
-        msg.twist.linear.x, msg.twist.angular.z = float(v), float(w)
-        self.pubs[d.ns].publish(msg)
-
-    def _on_step(self, d: SimDriver, msg: Any) -> None:
-        if d.episode_id is None:
-            if d.reset_pending:
-                d.held.append(msg)  # handled once the reset's answer names the new episode
-            return
-        if int(msg.episode_id) != d.episode_id:
-            return
-        key = stamp_to_ns(msg.header.stamp)
-        new = key not in d.seen
-        if new:  # the simulator republishes an unanswered observation with its stamp
-            d.seen.add(key)
-            d.reward += float(msg.reward)
-            d.steps = int(msg.step)
-            for old in [s for s in d.early if s < key]:  # stamps only grow: never needed again
-                del d.early[old]
-        if msg.terminated or msg.truncated:
-            if new:
-                self.done.append(
-                    {
-                        "ns": d.ns,
-                        "episode_id": d.episode_id,
-                        "mode": d.mode,
-                        "steps": d.steps,
-                        "outcome": int(msg.outcome),
-                        "reward": round(d.reward, 4),
-                    }
-                )
-                d.episode_id = None
-                self.start_next(d)
-            return
-        if d.mode == "random":
-            if key not in d.answered:
-                d.answered[key] = tuple(float(x) for x in self.rng.uniform(self.low, self.high))
-            self._send(d, msg.header.stamp, *d.answered[key])
-        elif key in d.early:  # the policy answered before this step_info came
-            self._answer(d, *d.early.pop(key))
-
-    def _on_policy(self, d: SimDriver, msg: Any) -> None:
-        if d.mode != "policy" or (d.episode_id is None and not d.reset_pending):
-            return
-        key = stamp_to_ns(msg.header.stamp)
-        v, w = float(msg.twist.linear.x), float(msg.twist.angular.z)
-        if v == 0.0 and w == 0.0:
-            return  # the policy has no action (no weights yet, bad image): the simulator republishes
-        if d.episode_id is None or key not in d.seen:
-            # not known to be an observation of the driven episode (yet): its step_info answers it
-            d.early[key] = (msg.header.stamp, v, w)
-            while len(d.early) > 64:
-                del d.early[min(d.early)]
-            return
-        self._answer(d, msg.header.stamp, v, w)
-
-    def _answer(self, d: SimDriver, stamp: Any, v: float, w: float) -> None:
-        """Send the policy's command (plus noise) for the observation ``stamp`` of the driven episode."""
-        key = stamp_to_ns(stamp)
-        prev = d.answered.get(key)
-        if prev is not None:
-            v, w = prev  # a republished observation gets the same command
-        elif self.noise > 0:
-            a = np.array([v, w])
-            half = (self.high - self.low) / 2
-            a = np.clip(a + self.rng.normal(0.0, self.noise, 2) * half, self.low, self.high)
-            v, w = float(a[0]), float(a[1])
-        d.answered[key] = (v, w)
-        self._send(d, stamp, v, w)
-
-    @property
-    def all_done(self) -> bool:
-        return len(self.done) >= self.episodes
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -451,6 +258,9 @@ def _collect(args: argparse.Namespace, domain: StackDomain) -> int:
                 print("\n".join(dead[0].tail[-15:]), file=sys.stderr)
                 break
             executor.spin_once(timeout_sec=0.05)
+            col.check_resets(time.monotonic())
+            if col.failure:
+                raise RuntimeError(col.failure)
             if time.monotonic() - last > 10:
                 last = time.monotonic()
                 print(f"collect: {len(col.done)}/{args.episodes} episodes", file=sys.stderr, flush=True)
