@@ -398,7 +398,7 @@ def test_closed_loop_with_sim_node(ros, tmp_path: Path) -> None:
 
 
 def test_mode_validation() -> None:
-    from dacsac_policy.policy_node import validate_parameters
+    from dacsac_policy.node_params import validate_parameters
 
     assert "mode must be one of" in (validate_parameters({"mode": "fast"}) or "")
     assert validate_parameters({"mode": "realtime"}) is None

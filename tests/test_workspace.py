@@ -16,8 +16,6 @@ PYTHON_PACKAGES = ("uav_sim", "dacsac_policy", "dacsac_trainer", "dacsac_drone")
 # ROS-side packages: every module may import rclpy (what all nodes share: QoS, stamps, params, spin).
 ROS_PACKAGES = ("dacsac_ros",)
 ALL_PACKAGES = ("dacsac_interfaces", "dacsac_bringup", *ROS_PACKAGES, *PYTHON_PACKAGES)
-# Modules that adapt the core to ROS 2 and may import rclpy; everything else must not.
-ROS_MODULE_SUFFIXES = ("_node", ".bench_ros", ".ros_io", ".cli", ".mavlink_bridge")
 
 
 def _modules(package: str) -> list[str]:
@@ -33,7 +31,10 @@ def _modules(package: str) -> list[str]:
 
 
 def _is_ros_module(name: str) -> bool:
-    return name.endswith(ROS_MODULE_SUFFIXES)
+    """Modules above the ROS-free layers of tests/test_layers.py (nodes, adapters, the CLI)."""
+    from test_layers import ROS_FREE, layer_of
+
+    return layer_of(name) not in ROS_FREE
 
 
 BLOCK_ROS = """
