@@ -21,6 +21,8 @@ and for SingleThreadedExecutor ``spin()`` is that same loop.
 from __future__ import annotations
 
 import os
+import signal
+import threading
 import traceback
 from collections.abc import Callable
 from typing import Any
@@ -30,6 +32,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.logging import get_logger
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 EXECUTOR_ENV = "DACSAC_EXECUTOR"
 EXECUTORS = ("single", "events")
@@ -60,16 +63,18 @@ def _context_ok(node: Node) -> bool:
     return node.context.ok()
 
 
-def spin(node: Node, executor: Executor | None = None, logger: Any = None) -> None:
-    """Spin ``node`` until shutdown; a callback's exception is logged and spinning goes on."""
+def spin(node: Node, executor: Executor | None = None, logger: Any = None,
+         until: Callable[[], bool] | None = None, timeout_s: float = SPIN_TIMEOUT_S) -> None:
+    """Spin ``node`` until shutdown (or ``until()`` is true); a callback's exception is logged and
+    spinning goes on."""
     logger = logger or node.get_logger()
     own = executor is None
     executor = executor or make_executor(context=node.context)
     executor.add_node(node)
     try:
-        while _context_ok(node):
+        while _context_ok(node) and not (until is not None and until()):
             try:
-                executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+                executor.spin_once(timeout_sec=timeout_s)
             except (KeyboardInterrupt, ExternalShutdownException):
                 break
             except Exception:  # a callback failed: log it and keep serving, never die on a message
@@ -88,31 +93,45 @@ def run_node(
     args: list[str] | None = None,
     *,
     events: bool | None = None,
-    close: Callable[[Node], None] | None = None,
+    close: Callable[[Node], int | None] | None = None,
+    done: Callable[[Node], bool] | None = None,
+    own_signals: bool = False,
+    timeout_s: float = SPIN_TIMEOUT_S,
 ) -> int:
-    """A node's whole main(): 0 after a clean shutdown, 2 for an invalid parameter."""
-    rclpy.init(args=args)
+    """A node's whole main(): 0 after a clean shutdown (or what ``close(node)`` returns), 2 for an
+    invalid parameter. ``done(node)``: spinning ends when it is true. ``own_signals``: SIGINT and
+    SIGTERM only end the spinning, rclpy's context stays up for ``close`` (a node that saves its state
+    on the way out)."""
+    stop = threading.Event()
+    if own_signals:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda _signum, _frame: stop.set())
+    else:
+        rclpy.init(args=args)
     logger = get_logger(name)
     try:
         use_events = events_requested(events)
         node = factory()
-    except (ValueError, ParameterException) as exc:
+    except (ValueError, TypeError, ParameterException) as exc:
         logger.fatal(f"invalid parameter: {exc}")
         rclpy.try_shutdown()
         return 2
     executor = None
+    code: int | None = None
     try:
         executor = make_executor(use_events, context=node.context)
-        spin(node, executor, logger)
+        spin(node, executor, logger, until=lambda: stop.is_set() or (done is not None and done(node)),
+             timeout_s=timeout_s)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         try:
             if close is not None:
-                close(node)
+                code = close(node)
         finally:
             if executor is not None:
                 executor.shutdown()
             node.destroy_node()
             rclpy.try_shutdown()
-    return 0
+    return 0 if code is None else int(code)

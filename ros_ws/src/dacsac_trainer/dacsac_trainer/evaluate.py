@@ -28,7 +28,7 @@ from uav_sim.depth import DepthNoise
 
 from dacsac_trainer.checkpoint import read_checkpoint
 from dacsac_trainer.config import TrainConfig
-from dacsac_trainer.train import make_env, observation_actor, run_episode
+from dacsac_trainer.rollout import make_env, observation_actor, run_episode
 
 OUTCOMES = ("arrived", "collision", "max_steps", "height_overrun")
 PAPER_SUITE: list[tuple[str, str, str | None]] = [  # (table, world, order)

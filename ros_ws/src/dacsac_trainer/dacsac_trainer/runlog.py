@@ -31,7 +31,7 @@ CSV_FIELDS = [
     "alpha", "critic_loss", "q_mean", "update_s", "wall_s",
 ]  # fmt: skip
 PROGRESS_CSV = "progress.csv"
-EVAL_CSV = "eval.csv"  # one row per periodic evaluation (train.periodic_evaluation's result)
+EVAL_CSV = "eval.csv"  # one row per periodic evaluation (run.periodic_evaluation's result)
 EVAL_FIELDS = ["episode", "success_rate", "mean_reward", "rounds", "rejected", "passed", "seconds"]
 SUMMARY_WINDOW = 50  # episodes in summary.json's "last 50" figures and the success_rate_50 scalar
 

@@ -6,7 +6,7 @@ import torch
 from dacsac_policy.policy import Policy
 from dacsac_trainer.checkpoint import CheckpointError, load_learner, save_checkpoint
 from dacsac_trainer.learner import Learner
-from dacsac_trainer.train import run_episode
+from dacsac_trainer.rollout import run_episode
 from toy_env import ToyCorridor
 
 

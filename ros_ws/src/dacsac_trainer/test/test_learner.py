@@ -10,7 +10,7 @@ import yaml
 from dacsac_policy.policy import Policy
 from dacsac_trainer.config import BASELINES, DEFAULT_CONFIG_PATH, ConfigError, TrainConfig, load_config
 from dacsac_trainer.learner import Learner
-from dacsac_trainer.train import run_episode
+from dacsac_trainer.rollout import run_episode
 from toy_env import ToyCorridor, small_overrides
 
 
@@ -219,7 +219,7 @@ class _Scripted:
 def test_evaluation_stops_once_it_cannot_pass_and_held_passes_stop_training(small_config, tmp_path):
     """eval.early_reject: 50 rounds at target 0.95 allow 2 failures; the third ends the evaluation, which
     then cannot be best.pt. HeldEvaluation: stop_after_passes passing evaluations in a row end training."""
-    from dacsac_trainer.train import HeldEvaluation, periodic_evaluation
+    from dacsac_trainer.run import HeldEvaluation, periodic_evaluation
 
     cfg = small_config.with_overrides({"eval": {"every_episodes": 10, "episodes": 50, "target_success": 0.95,
                                                 "early_reject": True, "stop_after_passes": 2}})

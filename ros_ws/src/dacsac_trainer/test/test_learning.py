@@ -3,7 +3,7 @@
 import numpy as np
 from dacsac_trainer.config import TrainConfig
 from dacsac_trainer.learner import Learner
-from dacsac_trainer.train import evaluate_learner, run_episode
+from dacsac_trainer.rollout import evaluate_learner, run_episode
 from toy_env import ToyCorridor
 
 

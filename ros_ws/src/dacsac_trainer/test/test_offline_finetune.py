@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 import yaml
-from dacsac_trainer import train
+from dacsac_trainer import rollout, train
 from dacsac_trainer.bags.offline import offline_update, save_offline_checkpoint
 from dacsac_trainer.checkpoint import read_checkpoint
 from dacsac_trainer.config import ConfigError, TrainConfig
@@ -28,7 +28,7 @@ def _filled(cfg: TrainConfig, env, episodes: int = 6) -> Learner:
     cfg.learning.update_ratio = 0.0
     rng = np.random.default_rng(1)
     for i in range(episodes):
-        res = train.run_episode(env, lambda o: rng.uniform(env.action_space.low, env.action_space.high)
+        res = rollout.run_episode(env, lambda o: rng.uniform(env.action_space.low, env.action_space.high)
                                 .astype(np.float32), seed=i)
         # alternate the pools so that both hold data
         learner.observe_episode(res.transitions, i % 2 == 0)
@@ -91,7 +91,7 @@ def test_train_resume_of_an_offline_checkpoint_keeps_its_pools_and_fine_tunes(tm
     over = small_overrides()
     over["env"] = {"max_steps": 30}
     cfg = TrainConfig().with_overrides(over)
-    env = train.make_env(cfg, "env1", None, 0)
+    env = rollout.make_env(cfg, "env1", None, 0)
     learner = _filled(cfg, env)
     for _ in range(5):
         offline_update(learner)

@@ -4,7 +4,7 @@ import argparse
 import json
 
 from dacsac_trainer.launcher import seeds
-from dacsac_trainer.train import EVAL_FIELDS
+from dacsac_trainer.runlog import EVAL_FIELDS
 
 
 def _fake_run(out, seed, success, wall_s, evals):

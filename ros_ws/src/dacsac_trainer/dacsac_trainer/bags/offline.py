@@ -135,7 +135,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from dacsac_trainer.train import evaluate_learner, make_env
+    from dacsac_trainer.rollout import evaluate_learner, make_env
 
     torch.set_num_threads(max(1, args.threads))
     cfg = load_config(args.config)

@@ -8,7 +8,9 @@ import sys
 import threading
 from typing import Any
 
-PROGRESS_PREFIX = "DACSAC_PROGRESS "
+from dacsac_trainer.trainer_report import PROGRESS_PREFIX
+
+__all__ = ["PROGRESS_PREFIX", "ProgressView", "parse_progress"]
 
 
 def parse_progress(line: str) -> dict[str, Any] | None:
