@@ -195,7 +195,7 @@ def test_px4_offboard_loss_failsafe(fly: Any, action: str, failsafe_mode: str) -
     )
     if action == "land":
         vehicle.wait_for(lambda: not vehicle.armed, 10, "landing and auto-disarm")
-        assert vehicle.state.position[2] == 0.0
+        assert vehicle.state.position[2] == pytest.approx(0.0, abs=1e-3)  # on the ground (on_ground)
         return
     held = vehicle.autopilot.target.position  # where LOITER began
     vehicle.wait_for(
