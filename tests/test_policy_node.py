@@ -513,7 +513,9 @@ def test_best_effort_driver_camera_info_and_stale_odometry(ros, tmp_path: Path) 
 def test_large_image_profile_answers_every_best_effort_frame(ros_env: dict[str, str], tmp_path: Path) -> None:
     """drone.yaml + the shipped Fast DDS profile against a best-effort 640x480 16UC1 driver
     (dacsac bench drone, its own process: Fast DDS reads the profile once per process): every frame
-    is answered, non-zero; without the profile (Fast DDS defaults) frames are lost in fragments."""
+    is answered, non-zero. (That Fast DDS defaults lose such frames in fragments depends on the host's
+    socket buffers: docs/real_drone.md measures it with `dacsac bench drone --dds-profile ''`, a test
+    does not assert it.)"""
     import json
 
     def bench(*extra: str) -> dict[str, Any]:
@@ -530,5 +532,3 @@ def test_large_image_profile_answers_every_best_effort_frame(ros_env: dict[str, 
     assert shipped["zero_after_depth_stop_s"] is not None and shipped["zero_after_odom_stop_s"] is not None
     # the bound of the flight profile is 0.35 s (timeout + watchdog period); allow a loaded CI machine more
     assert shipped["zero_after_depth_stop_s"] < 1.0 and shipped["zero_after_odom_stop_s"] < 1.0, shipped
-    defaults = bench("--dds-profile", "")
-    assert defaults["frames_answered"] < defaults["frames_published"], "defaults lost nothing: test is moot"

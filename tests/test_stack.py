@@ -50,6 +50,15 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def _survivors(pids: list[int], timeout: float = 10.0) -> list[int]:
+    """The pids still alive once the others are gone, or after ``timeout`` (a killed process is gone
+    when it has been reaped, a moment after the signal)."""
+    deadline = time.monotonic() + timeout
+    while (alive := [pid for pid in pids if _alive(pid)]) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return alive
+
+
 def test_supervisor_escalates_and_leaves_no_orphans(tmp_path: Path, monkeypatch) -> None:
     sup = supervise.Supervisor(tmp_path, dict(os.environ))
     script = tmp_path / "stubborn.py"
@@ -73,8 +82,7 @@ def test_supervisor_escalates_and_leaves_no_orphans(tmp_path: Path, monkeypatch)
     assert codes["ignore_all"] == -signal.SIGKILL
     assert took < 10
     assert "saved checkpoint" in (tmp_path / "graceful.log").read_text()
-    time.sleep(0.3)
-    leftovers = [pid for group in pids.values() for pid in group if _alive(pid)]
+    leftovers = _survivors([pid for group in pids.values() for pid in group])
     assert leftovers == [], f"orphans left: {leftovers}"
 
 
@@ -192,8 +200,7 @@ def test_ros_train_ctrl_c_checkpoints_reaps_and_resumes(repo_root: Path, tmp_pat
     assert "stopped by SIGINT" in output
     pids = json.loads((out / "logs" / "pids.json").read_text())
     assert set(pids) == {"sim0", "policy0", "trainer"}
-    time.sleep(0.3)
-    assert [name for name, pid in pids.items() if _alive(pid)] == [], "children left running"
+    assert _survivors(list(pids.values())) == [], "children left running"
     learner, extra = load_learner(out / "checkpoint.pt")
     done = int(extra["episode"])
     assert done >= 2 and learner.version >= 1

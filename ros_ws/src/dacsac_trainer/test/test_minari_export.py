@@ -7,6 +7,7 @@ import argparse
 import os
 from pathlib import Path
 
+import minari  # a required dependency (requirements/base.txt): no skip when it is missing
 import numpy as np
 import pytest
 from dacsac_trainer.bags.drone import DroneRules
@@ -15,8 +16,6 @@ from dacsac_trainer.bags.reader import EpisodeReader
 from dacsac_trainer.bags.tools import add_export_arguments, export_main
 from dacsac_trainer.transition import Transition
 from test_bag_files import drone_bag
-
-minari = pytest.importorskip("minari")
 
 GOAL = (20.0, 0.0, 1.5)
 
