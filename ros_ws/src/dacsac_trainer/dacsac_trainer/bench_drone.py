@@ -99,10 +99,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 def _run(args: argparse.Namespace, domain: int, base_env: dict[str, str]) -> dict[str, Any]:
     import rclpy
+    from dacsac_ros.qos import latched_qos, reliable_qos, sensor_qos
     from geometry_msgs.msg import PoseStamped, TwistStamped
     from nav_msgs.msg import Odometry
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
     from sensor_msgs.msg import CameraInfo, Image
 
     width, height = (int(v) for v in args.size.lower().split("x"))
@@ -126,10 +126,8 @@ def _run(args: argparse.Namespace, domain: int, base_env: dict[str, str]) -> dic
     node = rclpy.create_node("bench_drone_driver", namespace=namespace, context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    latched = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
-                         durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
-    sensor = qos_profile_sensor_data if args.qos == "best_effort" else QoSProfile(
-        depth=5, reliability=QoSReliabilityPolicy.RELIABLE)
+    latched = latched_qos()
+    sensor = sensor_qos(5, args.qos)  # best effort: what SensorDataQoS is
     depth_pub = node.create_publisher(Image, "depth/image", sensor)
     info_pub = node.create_publisher(CameraInfo, "depth/camera_info", sensor)
     odom_pub = node.create_publisher(Odometry, "odom", sensor)
@@ -141,7 +139,7 @@ def _run(args: argparse.Namespace, domain: int, base_env: dict[str, str]) -> dic
         stamp = stamp_to_ns(msg.header.stamp)
         answers.append((time.monotonic(), stamp, msg.twist.linear.x, msg.twist.angular.z))
 
-    node.create_subscription(TwistStamped, "cmd_vel", on_cmd, QoSProfile(depth=100))
+    node.create_subscription(TwistStamped, "cmd_vel", on_cmd, reliable_qos(100))
     goal = PoseStamped()
     goal.header.frame_id = "odom"
     goal.pose.position.x, goal.pose.position.z, goal.pose.orientation.w = 54.0, 1.5, 1.0

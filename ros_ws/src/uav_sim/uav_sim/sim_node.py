@@ -50,6 +50,7 @@ from dacsac_ros.params import ParameterTable, declare_parameters, float_range, i
 from dacsac_ros.qos import latched_qos, reliable_qos
 from dacsac_ros.spin import run_node
 from dacsac_ros.stamps import NS_PER_S, stamp_to_ns
+from dacsac_ros.throttle import ThrottledLog
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
@@ -155,7 +156,7 @@ class SimNode(Node):
             start = 1.0 if self.p["mode"] == "lockstep" else time.time()
         self._clock_ns = round(start * NS_PER_S)
         self._lockstep = self.p["mode"] == "lockstep"
-        self._last_warn: dict[str, float] = {}
+        self.log = ThrottledLog(self.get_logger(), lambda: float(self.p["warn_period"]))
         self.episode_id = 0
         self._obs: Any = None
         self._info: dict[str, Any] = {}
@@ -202,12 +203,6 @@ class SimNode(Node):
         return result
 
     # helpers ----------------------------------------------------------------------------------
-    def _warn(self, key: str, text: str) -> None:
-        now = time.monotonic()
-        if now - self._last_warn.get(key, -math.inf) >= float(self.p["warn_period"]):
-            self._last_warn[key] = now
-            self.get_logger().warning(text)
-
     @property
     def done(self) -> bool:
         return self._terminated or self._truncated
@@ -269,13 +264,13 @@ class SimNode(Node):
         """Twist -> env action (v, yaw rate); None for a non-finite command."""
         v, w = float(twist.linear.x), float(twist.angular.z)
         if not (math.isfinite(v) and math.isfinite(w)):
-            self._warn("nan", f"dropped a non-finite cmd_vel (linear.x={v}, angular.z={w})")
+            self.log.warn("nan", f"dropped a non-finite cmd_vel (linear.x={v}, angular.z={w})")
             return None
         if v == 0.0 and w == 0.0 and self.p["zero_command_hovers"]:
             return HOVER.copy()
         low, high = self._bounds
         if not (low[0] <= v <= high[0] and low[1] <= w <= high[1]):
-            self._warn("range", f"cmd_vel ({v:.3f} m/s, {w:.3f} rad/s) is outside [{low[0]:.3f}, "
+            self.log.warn("range", f"cmd_vel ({v:.3f} m/s, {w:.3f} rad/s) is outside [{low[0]:.3f}, "
                        f"{high[0]:.3f}] m/s x [{low[1]:.3f}, {high[1]:.3f}] rad/s; clipped")
         return np.clip(np.array([v, w]), low, high)
 

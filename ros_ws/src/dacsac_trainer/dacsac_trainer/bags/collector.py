@@ -62,8 +62,8 @@ class Collector:
     ) -> None:
         from dacsac_interfaces.msg import StepInfo
         from dacsac_interfaces.srv import Reset
+        from dacsac_ros.qos import reliable_qos
         from geometry_msgs.msg import TwistStamped
-        from rclpy.qos import QoSProfile, QoSReliabilityPolicy
 
         self.node, self.episodes, self.relay, self.noise = node, int(episodes), relay, float(noise)
         self.random_share = float(random_share)
@@ -77,7 +77,7 @@ class Collector:
         self.done: list[dict[str, Any]] = []
         self.first_seed = seed
         self.reset_timeout_s, self.reset_retries = float(reset_timeout_s), int(reset_retries)
-        qos = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
+        qos = reliable_qos(100)
         self.sims: dict[str, SimDriver] = {}
         self.pubs: dict[str, Any] = {}
         self.clients: dict[str, Any] = {}
