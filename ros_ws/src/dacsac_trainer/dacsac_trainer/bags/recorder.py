@@ -315,27 +315,31 @@ def record(opts: RecordOptions) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------------------ the ROS 2 node
-PARAMETERS: dict[str, tuple[Any, str]] = {
-    "out": ("", "bag folder to create (must not exist)"),
-    "namespaces": ([""], "simulator namespaces whose default topics are recorded"),
-    "topics": ([""], "extra absolute topics (type taken from the graph)"),
-    "duration": (0.0, "stop after this many seconds (0 = until SIGINT / SIGTERM)"),
-    "max_file_bytes": (0, "split files at this size (0 = one file)"),
-    "compression": ("none", "none | zstd (MCAP chunk compression)"),
-    "weights": ("marker", "marker (policy/weights without payload) | full"),
-    "chunk_interval": (1.0, "write a chunk and flush at least this often (s)"),
-    "start_service": ("", "std_srvs/Trigger to call once every simulator topic has a matched publisher "
-                      "(a trainer_node with wait_for_start; empty = none)"),
-}
+def _parameters() -> Any:
+    """The recorder's ROS parameters (dacsac_ros.params table: name -> default, description, descriptor
+    extras, read-only), all read-only: the bag is opened with them."""
+    from dacsac_ros.params import float_range, int_range
+
+    return {
+        "out": ("", "bag folder to create (must not exist)", {}, True),
+        "namespaces": ([""], "simulator namespaces whose default topics are recorded", {}, True),
+        "topics": ([""], "extra absolute topics (type taken from the graph)", {}, True),
+        "duration": (0.0, "stop after this many seconds (0 = until SIGINT / SIGTERM)",
+                     float_range(0.0, 10.0**9), True),
+        "max_file_bytes": (0, "split files at this size (0 = one file)", int_range(0, 2**62), True),
+        "compression": ("none", "none | zstd (MCAP chunk compression)", {}, True),
+        "weights": ("marker", "marker (policy/weights without payload) | full", {}, True),
+        "chunk_interval": (1.0, "write a chunk and flush at least this often (s)",
+                           float_range(0.01, 3600.0), True),
+        "start_service": ("", "std_srvs/Trigger to call once every simulator topic has a matched publisher "
+                          "(a trainer_node with wait_for_start; empty = none)", {}, True),
+    }
 
 
 def options_from_node(node: Any) -> RecordOptions:
-    from rcl_interfaces.msg import ParameterDescriptor
+    from dacsac_ros.params import declare_parameters
 
-    p = {}
-    for name, (default, text) in PARAMETERS.items():
-        node.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=True))
-        p[name] = node.get_parameter(name).value
+    p = declare_parameters(node, _parameters())
     if not p["out"]:
         raise ValueError("parameter out (the bag folder) is required")
     return RecordOptions(
@@ -353,9 +357,11 @@ def options_from_node(node: Any) -> RecordOptions:
 
 def node_main(args: list[str] | None = None) -> int:
     """``bag_recorder`` executable: the recorder with its options as ROS parameters (exit 2 if invalid)."""
+    from rclpy.exceptions import ParameterException
+
     try:
         result = run(options_from_node, args if args is not None else sys.argv, log_to_ros=True)
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, ParameterException) as exc:
         print(f"bag_recorder: {exc}", file=sys.stderr)
         return 2
     return 0 if result else 1
