@@ -11,6 +11,8 @@ which command. policy_node adapts topics to it; each rule here is tested without
   (from camera_info: width, height, fx, fy, cx, cy in pixels), refusing a narrower camera, and the
   blind-frame rule (too many REP 118 invalid pixels, or none within range).
 - :func:`clip_command`: forward speed (m/s) and yaw rate (rad/s) limited, non-finite refused.
+- :func:`decide`: one frame to a command: the heading state from odometry and the goal (or a wait
+  for the goal, or a refusal), the actor's action as its twist, the clip.
 
 Every refusal is a reason string: policy_node publishes zero velocity and logs it.
 """
@@ -18,13 +20,14 @@ Every refusal is a reason string: policy_node publishes zero velocity and logs i
 from __future__ import annotations
 
 import math
+import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
 
 import numpy as np
 
-from dacsac_policy.preprocess import FovCrop, FovError, depth_quality, fov_crop
+from dacsac_policy.preprocess import FovCrop, FovError, depth_quality, fov_crop, heading_state
 
 PENDING_LIMIT = 32  # unpaired depth images / odometry messages, and cached answers, kept
 NS_PER_S = 1_000_000_000
@@ -186,3 +189,48 @@ class CameraFit:
             return "none"
         return (f"rows {self.crop.rows.start}:{self.crop.rows.stop} "
                 f"cols {self.crop.cols.start}:{self.crop.cols.stop}")
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What to do with one frame: fly ``command`` (v m/s, w rad/s), refuse it (zero velocity; ``key``
+    and ``reason`` for the log, ``error`` for its severity) or ``wait`` for the goal."""
+
+    command: tuple[float, float] | None = None
+    key: str = ""
+    reason: str = ""
+    error: bool = False
+    wait: bool = False
+    inference_s: float | None = None  # time spent in the network, when it ran
+
+
+def decide(policy: Any, depth: np.ndarray, pose: tuple[float, float, float] | None,
+           goal: tuple[float, float] | None, deterministic: bool, max_speed: float, max_yaw_rate: float,
+           wait_for_goal: bool = False) -> Decision:
+    """The command for a depth frame (metres) with the drone's ``pose`` (x, y m, yaw rad, odom frame)
+    and the ``goal`` (x, y m). ``policy`` is a dacsac_policy.Policy or None (no weights yet).
+    ``wait_for_goal`` (lockstep): with odometry but no goal yet, wait for the goal instead of refusing."""
+    if policy is None:
+        return Decision(key="no_weights",
+                        reason="no policy weights yet (checkpoint parameter or policy/weights)")
+    state = None
+    if policy.config.encoder.state_dim:
+        if wait_for_goal and pose is not None and goal is None:
+            return Decision(wait=True, key="goal",
+                            reason="no goal yet for the heading state; the answer waits for it")
+        if pose is None or goal is None:
+            missing = "odom" if pose is None else "goal"
+            return Decision(key="state", reason=f"no {missing} yet for the heading state")
+        state = heading_state(pose[0], pose[1], pose[2], *goal)
+    t0 = time.perf_counter()
+    try:
+        action = policy.act(depth, state, deterministic=deterministic)
+        v, w = policy.twist(action)  # a discrete index: the payload's table (what it was trained with)
+    except Exception as exc:  # a failing network (or a bad table index) must not take the node down
+        return Decision(key="inference", reason=f"inference failed ({exc})", error=True)
+    took = time.perf_counter() - t0
+    command = clip_command(v, w, max_speed, max_yaw_rate)
+    if command is None:
+        return Decision(key="nan", reason=f"network output is not finite ({v}, {w})", error=True,
+                        inference_s=took)
+    return Decision(command=command, inference_s=took)

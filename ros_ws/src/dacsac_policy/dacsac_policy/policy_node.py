@@ -51,10 +51,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Bool
 
-from dacsac_policy.gate import AnswerCache, CameraFit, Staleness, StampPairs, clip_command
+from dacsac_policy.gate import AnswerCache, CameraFit, Staleness, StampPairs, decide
 from dacsac_policy.node_params import PARAMETERS, validate_parameters
 from dacsac_policy.policy import DEFAULT_MAX_RANGE_M, Policy
-from dacsac_policy.preprocess import ImageError, decode_depth_image, heading_state
+from dacsac_policy.preprocess import ImageError, decode_depth_image
 from dacsac_policy.weights import WEIGHTS_FORMAT, WeightsError
 
 
@@ -280,41 +280,23 @@ class PolicyNode(Node):
             self.stats["answered"] += 1  # so simulator and trainer agree on a_t even if one answer was lost
             self._publish(stamp, *sent)
             return
-        policy = self.policy
-        if policy is None:
-            self._refuse(stamp, "no_weights",
-                         "no policy weights yet (checkpoint parameter or policy/weights)")
-            return
-        state = None
-        if policy.config.encoder.state_dim:
-            if self._lockstep and odom is not None and self._goal is None:
-                # the latched goal can arrive after the first observation: answer once it is there,
-                # rather than make the simulator step with a zero command
-                self.log.warn("goal", "no goal yet for the heading state; the answer waits for it")
-                self._awaiting_goal = (stamp, depth, odom)
-                return
-            if odom is None or self._goal is None:
-                missing = "odom" if odom is None else "goal"
-                self._refuse(stamp, "state", f"no {missing} yet for the heading state")
-                return
-            pose = odom.pose.pose
-            state = heading_state(pose.position.x, pose.position.y, yaw_from_quaternion(pose.orientation),
-                                  *self._goal)
-        t0 = time.perf_counter()
-        try:
-            action = policy.act(depth, state, deterministic=bool(self.p["deterministic"]))
-            v, w = policy.twist(action)  # a discrete index: the payload's table (what it was trained with)
-        except Exception as exc:  # a failing network (or a bad table index) must not kill the node
-            self._refuse(stamp, "inference", f"inference failed ({exc})", error=True)
-            return
-        self._latencies.append(time.perf_counter() - t0)
-        command = clip_command(v, w, float(self.p["max_speed"]), float(self.p["max_yaw_rate"]))
-        if command is None:
-            self._refuse(stamp, "nan", f"network output is not finite ({v}, {w})", error=True)
-            return
-        self._answers.put(key, command)
-        self.stats["answered"] += 1
-        self._publish(stamp, *command)
+        pose = None
+        if odom is not None:
+            p = odom.pose.pose
+            pose = (p.position.x, p.position.y, yaw_from_quaternion(p.orientation))
+        d = decide(self.policy, depth, pose, self._goal, bool(self.p["deterministic"]),
+                   float(self.p["max_speed"]), float(self.p["max_yaw_rate"]), wait_for_goal=self._lockstep)
+        if d.inference_s is not None:
+            self._latencies.append(d.inference_s)
+        if d.wait:  # the latched goal can come after the first observation: answer it then,
+            self.log.warn(d.key, d.reason)  # rather than make the simulator step with a zero command
+            self._awaiting_goal = (stamp, depth, odom)
+        elif d.command is None:
+            self._refuse(stamp, d.key, d.reason, error=d.error)
+        else:
+            self._answers.put(key, d.command)
+            self.stats["answered"] += 1
+            self._publish(stamp, *d.command)
 
     # diagnostics ------------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:

@@ -4,6 +4,7 @@ clip and the camera fit (crop to the trained field of view, narrower cameras ref
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -102,3 +103,48 @@ def test_camera_info_required_and_missing_or_mismatched() -> None:
     assert frame is None and "camera_info is 64x64 but the image 32x32" in why
     frame, key, _ = fit.fit(np.full((32, 32), 3.0, np.float32), False, 20.0, 0.4)
     assert frame is not None and frame.shape == (32, 32)
+
+
+ACTOR = Path(__file__).resolve().parents[4] / "models" / "dacsac_env12_actor.safetensors"
+
+
+def test_decide_flies_the_shipped_actor_within_the_limits() -> None:
+    from dacsac_policy.gate import decide
+    from dacsac_policy.policy import Policy
+
+    policy = Policy.from_checkpoint(str(ACTOR))
+    depth = np.full((64, 64), 8.0, np.float32)
+    d = decide(policy, depth, (1.0, 0.0, 0.0), (50.0, 0.0), True, 1.0, 0.2)
+    assert d.command is not None and abs(d.command[0]) <= 1.0 and abs(d.command[1]) <= 0.2
+    assert d.inference_s is not None and d.inference_s > 0
+    assert decide(None, depth, None, None, True, 2.0, 1.0).key == "no_weights"
+    waits = decide(policy, depth, (1.0, 0.0, 0.0), None, True, 2.0, 1.0, wait_for_goal=True)
+    assert waits.wait and waits.command is None
+    no_odom = decide(policy, depth, None, (50.0, 0.0), True, 2.0, 1.0, wait_for_goal=True)
+    assert no_odom.key == "state" and "no odom" in no_odom.reason
+
+
+def test_decide_refuses_a_non_finite_output_and_a_failing_network() -> None:
+    from types import SimpleNamespace
+
+    from dacsac_policy.gate import decide
+
+    class Broken:  # what a corrupt actor would give: the network's outputs, not a real actor
+        config = SimpleNamespace(encoder=SimpleNamespace(state_dim=0))
+
+        def __init__(self, out: object) -> None:
+            self.out = out
+
+        def act(self, depth: np.ndarray, state: object, deterministic: bool) -> object:
+            if isinstance(self.out, Exception):
+                raise self.out
+            return self.out
+
+        def twist(self, action: object) -> tuple[float, float]:
+            return action  # type: ignore[return-value]
+
+    depth = np.full((8, 8), 3.0, np.float32)
+    nan = decide(Broken((math.nan, 0.0)), depth, None, None, True, 2.0, 1.0)
+    assert nan.key == "nan" and nan.error and nan.command is None
+    fails = decide(Broken(RuntimeError("shape mismatch")), depth, None, None, True, 2.0, 1.0)
+    assert fails.key == "inference" and "shape mismatch" in fails.reason
