@@ -63,10 +63,7 @@ class PolicyNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("policy_node", **kwargs)
-        self.p: dict[str, Any] = declare_parameters(self, PARAMETERS)
-        error = validate_parameters(self.p)
-        if error:
-            raise ValueError(error)
+        self.p: dict[str, Any] = declare_parameters(self, PARAMETERS, validate_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.log = ThrottledLog(self.get_logger(), lambda: float(self.p["warn_period"]))

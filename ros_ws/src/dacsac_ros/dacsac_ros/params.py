@@ -78,18 +78,25 @@ def integers_to_doubles(table: ParameterTable) -> Callable[[list[Parameter]], li
     return convert
 
 
-def declare_parameters(node: Node, table: ParameterTable) -> dict[str, Any]:
+def declare_parameters(node: Node, table: ParameterTable,
+                       validate: Validator | None = None) -> dict[str, Any]:
     """Declare every parameter of ``table`` on ``node`` and take integers for its doubles, at
     declaration (overrides) and on later set requests; returns {name: value}.
 
-    Raises rclpy's ParameterException subclasses for an override of the wrong type or out of range.
+    Raises rclpy's ParameterException subclasses for an override of the wrong type or out of range,
+    and ValueError with ``validate``'s text when the cross-checks it makes fail (a node's constructor
+    lets it through: dacsac_ros.spin.run_node turns it into a fatal log and exit code 2).
     Call it once per node (rclpy concatenates what several pre-set callbacks return).
     """
     for name, (default, _text, _extra, _read_only) in table.items():
         _coerce_override(node, name, default)
         node.declare_parameter(name, default, descriptor(name, table))
     node.add_pre_set_parameters_callback(integers_to_doubles(table))
-    return {name: _value(node, name, table[name][0]) for name in table}
+    values = {name: _value(node, name, table[name][0]) for name in table}
+    error = validate(values) if validate is not None else None
+    if error:
+        raise ValueError(error)
+    return values
 
 
 def _value(node: Node, name: str, default: Any) -> Any:

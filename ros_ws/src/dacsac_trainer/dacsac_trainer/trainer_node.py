@@ -68,10 +68,7 @@ class TrainerNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("trainer_node", **kwargs)
-        self.p: dict[str, Any] = declare_parameters(self, PARAMETERS)
-        error = validate_parameters(self.p)
-        if error:
-            raise ValueError(error)
+        self.p: dict[str, Any] = declare_parameters(self, PARAMETERS, validate_parameters)
         self.log = ThrottledLog(self.get_logger(), lambda: float(self.p["warn_period_s"]))
         self.out_dir = Path(str(self.p["checkpoint_dir"])).expanduser().resolve()
         self.out_dir.mkdir(parents=True, exist_ok=True)
