@@ -122,6 +122,18 @@ class Policy:
             meta["discrete_actions"] = [list(a) for a in self.discrete_actions]
         return encode_weights(self.actor.state_dict(), meta)
 
+    @classmethod
+    def swap_in(cls, current: Policy | None, payload: bytes, seed: int | None = None,
+                invalid_depth: str = "fill") -> tuple[Policy, int]:
+        """The policy after a weights payload: a new one when there is none yet (with ``seed`` and
+        ``invalid_depth``), else ``current`` with the payload loaded (it must be newer). Returns it
+        with the payload's version; WeightsError (nothing changed) for a payload that is refused."""
+        if current is None:
+            policy = cls.from_weights(payload, seed=seed)
+            policy.invalid_depth = invalid_depth
+            return policy, policy.version
+        return current, current.load_weights(payload)
+
     def load_weights(self, payload: bytes, require_newer: bool = True) -> int:
         """Validate and swap in new weights; return the new version. Raises WeightsError, keeping the
         current weights, if the payload is garbage, its config, discrete table, field of view or shapes

@@ -11,20 +11,14 @@ by default, which matches reliable and best-effort publishers alike, KEEP_LAST 5
   pub  cmd_vel          geometry_msgs/TwistStamped (or Twist), stamp = stamp of the answered depth image
   pub  /diagnostics     diagnostic_msgs/DiagnosticArray, 1 Hz: inference latency, weight version, counters
 
-Modes: lockstep (each depth image answered once the odometry of its stamp is there, a republished
-observation with the action already sent for it; simulated time, no staleness check) or realtime
-(each image answered at once with the newest odometry; images older than `depth_timeout` and
-odometry older than `odom_timeout` give zero velocity, and a watchdog publishes zero velocity while
-either stops). Depth: REP 118 invalid pixels by the `invalid_depth` rule, blind frames refused, images
-cropped to the trained field of view from camera_info, a narrower camera refused. Those rules are the
-ROS-free flight gate, dacsac_policy.gate; docs/real_drone.md has the whole chain.
-
-Zero velocity (never a network output) answers: no weights, the emergency stop, an undecodable image,
-a blind frame, a refused camera, stale input (realtime), no heading state, a non-finite output. Each
-is logged, throttled. A discrete actor's index is published as the twist of its payload's action
-table (forward, turn left, turn right of the training env). Weights come from `checkpoint` and/or
-`policy/weights`, validated (format, config, shapes, dtypes, finite values, newer version) before they
-replace the actor; one single-threaded executor, so a swap happens between two inferences.
+Modes: lockstep (images paired with the odometry of their stamp; a republished observation gets the
+action already sent) or realtime (the newest odometry; stale depth or odometry, and a watchdog, give
+zero velocity). Invalid pixels (REP 118), blind frames, the crop to the trained field of view and a
+narrower camera's refusal, the command clip: the ROS-free flight gate, dacsac_policy.gate. Zero velocity
+(never a network output) answers every refusal, logged and throttled. A discrete actor's index is
+published as its payload's table twist. Weights (`checkpoint`, `policy/weights`) are validated before
+they replace the actor, between two inferences (one single-threaded executor). docs/real_drone.md has
+the whole chain.
 """
 
 from __future__ import annotations
@@ -182,15 +176,11 @@ class PolicyNode(Node):
         try:
             if msg.format != WEIGHTS_FORMAT:
                 raise WeightsError(f"format {msg.format!r} is not {WEIGHTS_FORMAT!r}")
-            payload = bytes(msg.payload)
-            if self.policy is None:
-                policy = Policy.from_weights(payload, seed=self._seed)
-                policy.invalid_depth = str(self.p["invalid_depth"])
-                self.policy = policy
-                version = policy.version
+            first = self.policy is None
+            self.policy, version = Policy.swap_in(self.policy, bytes(msg.payload), self._seed,
+                                                  str(self.p["invalid_depth"]))
+            if first:
                 self._refresh_crop()
-            else:
-                version = self.policy.load_weights(payload)
         except Exception as exc:  # WeightsError, or anything a corrupt payload provokes
             self.stats["weights_rejected"] += 1
             text = f"dropped policy/weights (message version {msg.version}): {exc}"
