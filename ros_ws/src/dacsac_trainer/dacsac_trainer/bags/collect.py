@@ -46,36 +46,15 @@ from dacsac_trainer.bags.collector import Collector
 from dacsac_trainer.bags.recorder import RECORDER_PREFIX
 from dacsac_trainer.bags.types import WRITER_SETTLE_S
 from dacsac_trainer.bags.writer import COMPRESSIONS
-from dacsac_trainer.launcher.config import ProcessSpec, load_stack_yaml, sim_parameters_from_train_config
+from dacsac_trainer.launcher.config import (
+    ProcessSpec,
+    load_stack_yaml,
+    recorder_spec,
+    sim_parameters_from_train_config,
+)
 from dacsac_trainer.launcher.supervise import Supervisor, child_environment
 
 DEFAULT_STACK = Path(__file__).resolve().parents[2] / "config" / "make_train.yaml"
-
-
-def recorder_spec(
-    bag: Path,
-    namespaces: list[str],
-    max_file_mb: float = 0.0,
-    compression: str = "none",
-    weights: str = "marker",
-    start_service: str = "",
-) -> ProcessSpec:
-    """The ``bag_recorder`` process (``ros-train --record`` and ``collect``). ``start_service``: a
-    std_srvs/Trigger it calls once it hears every simulator (a trainer_node with wait_for_start)."""
-    return ProcessSpec(
-        "recorder",
-        "dacsac_trainer",
-        "bag_recorder",
-        parameters={
-            "out": str(Path(bag).resolve()),
-            "namespaces": list(namespaces),
-            "max_file_bytes": int(max_file_mb * 1e6),
-            "compression": compression,
-            "weights": weights,
-            "start_service": start_service,
-        },
-        stop_grace_s=20.0,
-    )
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -33,6 +33,7 @@ from dacsac_trainer.launcher.config import (
     build_specs,
     find_executable,
     options_from_args,
+    recorder_spec,
 )
 from dacsac_trainer.launcher.report import write_report
 from dacsac_trainer.launcher.supervise import run_stack
@@ -82,8 +83,6 @@ def main(args: argparse.Namespace) -> int:
     try:
         specs = build_specs(opts)
         if getattr(args, "record", None):
-            from dacsac_trainer.bags.collect import recorder_spec
-
             if Path(args.record).exists():
                 raise FileNotFoundError(f"--record {args.record} exists already; not overwriting")
             # The trainer makes no reset before the recorder hears every simulator: the bag starts at the

@@ -227,3 +227,29 @@ def build_specs(opts: StackOptions) -> list[ProcessSpec]:
                              parameters=trainer_params, role="trainer",
                              stop_grace_s=opts.trainer_stop_grace_s))
     return specs
+
+
+def recorder_spec(
+    bag: Path,
+    namespaces: list[str],
+    max_file_mb: float = 0.0,
+    compression: str = "none",
+    weights: str = "marker",
+    start_service: str = "",
+) -> ProcessSpec:
+    """The ``bag_recorder`` process (``ros-train --record`` and ``collect``). ``start_service``: a
+    std_srvs/Trigger it calls once it hears every simulator (a trainer_node with wait_for_start)."""
+    return ProcessSpec(
+        "recorder",
+        "dacsac_trainer",
+        "bag_recorder",
+        parameters={
+            "out": str(Path(bag).resolve()),
+            "namespaces": list(namespaces),
+            "max_file_bytes": int(max_file_mb * 1e6),
+            "compression": compression,
+            "weights": weights,
+            "start_service": start_service,
+        },
+        stop_grace_s=20.0,
+    )
