@@ -63,6 +63,8 @@ from dacsac_trainer.trainer_report import (
 )
 
 CHECKPOINT_NAME = "checkpoint.pt"
+
+
 class TrainerNode(Node):
     """Feeds finished lockstep episodes from N simulators to one Learner and pushes its weights."""
 
