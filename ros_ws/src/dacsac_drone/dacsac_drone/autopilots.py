@@ -162,6 +162,13 @@ class SimAutopilot:
     def _refuse_mode(self, now: float, mode: str) -> str | None:
         return None
 
+    def reset(self, now: float, armed: bool, mode: str) -> None:
+        """Start over (the simulator moved the vehicle): armed or not, in `mode`, holding here."""
+        if mode not in self.modes:
+            raise ValueError(f"unknown mode {mode!r}; known: {', '.join(self.modes)}")
+        self.armed = armed
+        self._enter_mode(now, mode, "reset")
+
     def request_arm(self, now: float, arm: bool, force: bool = False) -> int:
         """MAV_CMD_COMPONENT_ARM_DISARM -> MAV_RESULT. Disarming in the air needs `force`."""
         if arm == self.armed:

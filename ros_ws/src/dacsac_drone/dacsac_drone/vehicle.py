@@ -12,6 +12,13 @@ follows each autopilot's rules for the messages the bridge and a ground station 
   out  HEARTBEAT (heartbeat_rate_hz, and at once after a mode or arming change) with base_mode /
        custom_mode / armed flag, ATTITUDE and LOCAL_POSITION_NED at rate_hz (50 Hz), STATUSTEXT
 
+Like an autopilot with two MAVLink instances, it can serve a ground station on a second connection
+(`gcs_url`, e.g. udpout:127.0.0.1:14550 toward a GCS listening with udpin): the same telemetry goes out
+on both, a COMMAND_LONG is answered on the link it came in on. `cut_link(True)` stands for a broken
+companion link (radio or cable): nothing is sent to or read from the bridge's connection until
+`cut_link(False)`. `on_step(now)`, if given, is called after each physics step under the lock (a world
+that decides collisions uses it); `reset()` puts the vehicle back at a pose, armed, in a mode.
+
 Motion is first-order in local NED (dacsac_drone.vehicle_dynamics). One thread does the I/O and the
 physics; every step wakes wait_for(), so a test waits for an event instead of sleeping.
 `pilot_mode()` / `pilot_arm()` stand for the pilot's RC switches (no MAVLink).
@@ -48,7 +55,8 @@ MAV = mavutil.mavlink
 class VehicleConfig:
     """url: pymavlink connection (udpout:127.0.0.1:PORT reaches a bridge listening with udpin);
     autopilot: "px4" | "ardupilot"; start_position_ned in m (z = -altitude), start_yaw in rad
-    (clockwise from North); start_mode: None = POSCTL (PX4) / LOITER (ArduPilot)."""
+    (clockwise from North); start_mode: None = POSCTL (PX4) / LOITER (ArduPilot); gcs_url: a second
+    pymavlink connection for a ground station (None: none)."""
 
     url: str
     autopilot: str = PX4
@@ -60,6 +68,7 @@ class VehicleConfig:
     start_yaw: float = 0.0
     start_armed: bool = True
     start_mode: str | None = None
+    gcs_url: str | None = None
     dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
     px4: Px4Config = field(default_factory=Px4Config)
     ardupilot: ArduPilotConfig = field(default_factory=ArduPilotConfig)
@@ -74,6 +83,9 @@ class ReceivedSetpoint:
     accepted: bool
 
 
+DEFAULT_START_MODES = {PX4: "POSCTL", ARDUPILOT: "LOITER"}  # a pilot's position-hold modes
+
+
 def make_autopilot(config: VehicleConfig, state: VehicleState) -> SimAutopilot:
     if config.autopilot == PX4:
         return Px4Autopilot(state, config.start_armed, config.start_mode or "POSCTL", config.px4)
@@ -85,8 +97,10 @@ def make_autopilot(config: VehicleConfig, state: VehicleState) -> SimAutopilot:
 class SimulatedVehicle:
     """The vehicle thread; read its attributes under `lock` (wait_for's predicate already is)."""
 
-    def __init__(self, config: VehicleConfig) -> None:
+    def __init__(self, config: VehicleConfig, on_step: Callable[[float], None] | None = None) -> None:
         self.config = config
+        self.on_step = on_step
+        self.link_cut = False
         self.state = VehicleState(list(config.start_position_ned), [0.0, 0.0, 0.0], config.start_yaw)
         if config.start_position_ned[2] >= 0.0:
             self.state.position[2] = 0.0
@@ -101,6 +115,13 @@ class SimulatedVehicle:
         self.last_error = ""
         self.conn: Any = mavutil.mavlink_connection(
             config.url, source_system=config.system_id, source_component=config.component_id
+        )
+        self.gcs_conn: Any = (
+            mavutil.mavlink_connection(
+                config.gcs_url, source_system=config.system_id, source_component=config.component_id
+            )
+            if config.gcs_url
+            else None
         )
         self._t0 = time.monotonic()
         self._stop = threading.Event()
@@ -140,6 +161,23 @@ class SimulatedVehicle:
     def armed(self) -> bool:
         return self.autopilot.armed
 
+    def cut_link(self, cut: bool) -> None:
+        """Break (True) or restore (False) the bridge's connection; the GCS link stays up."""
+        with self.lock:
+            self.link_cut = cut
+
+    def reset(self, position_ned: Vector3, yaw: float, mode: str | None = None, armed: bool = True) -> None:
+        """Put the vehicle at position_ned (m) / yaw (rad, CW from North) at rest, armed or not, in
+        `mode` (None: the start mode); what it received so far is forgotten."""
+        with self.lock:
+            now = self._now()
+            self.state.position[:] = list(position_ned)
+            self.state.velocity[:] = [0.0, 0.0, 0.0]
+            self.state.yaw, self.state.yaw_rate = yaw, 0.0
+            start = self.config.start_mode or DEFAULT_START_MODES[self.config.autopilot]
+            self._after_change(lambda: self.autopilot.reset(now, armed, mode or start))
+            self.setpoints.clear()
+
     def setpoints_since(self, t: float) -> list[ReceivedSetpoint]:
         with self.lock:
             return [s for s in self.setpoints if s.t >= t]
@@ -148,6 +186,8 @@ class SimulatedVehicle:
         self._stop.set()
         self._thread.join(timeout=2)
         self.conn.close()
+        if self.gcs_conn is not None:
+            self.gcs_conn.close()
 
     # the thread -----------------------------------------------------------------------------------
     def _now(self) -> float:
@@ -163,6 +203,8 @@ class SimulatedVehicle:
                 try:
                     self._receive(now)
                     step(self.state, self.autopilot.target, now - last, self.config.dynamics)
+                    if self.on_step is not None:
+                        self.on_step(now)
                     self._after_change(lambda now=now: self.autopilot.tick(now))
                     if now >= next_heartbeat:
                         self._send_heartbeat()
@@ -191,9 +233,21 @@ class SimulatedVehicle:
             self.config.component_id,
         )
 
+    def _links(self) -> list[Any]:
+        """The connections in use: the bridge's (unless cut) and the ground station's."""
+        links = [] if self.link_cut else [self.conn]
+        return links + ([self.gcs_conn] if self.gcs_conn is not None else [])
+
     def _receive(self, now: float) -> None:
+        if self.link_cut:
+            while self.conn.recv_msg() is not None:  # what a broken link carries never arrives
+                pass
+        for conn in self._links():
+            self._receive_on(conn, now)
+
+    def _receive_on(self, conn: Any, now: float) -> None:
         for _ in range(500):
-            msg = self.conn.recv_msg()
+            msg = conn.recv_msg()
             if msg is None:
                 return
             kind = msg.get_type()
@@ -208,11 +262,11 @@ class SimulatedVehicle:
                 mode = self.autopilot.mode_from_request(msg.base_mode, msg.custom_mode, 0)
                 self._after_change(lambda mode=mode: self.autopilot.request_mode(now, mode))
             elif kind == "COMMAND_LONG" and self._for_me(msg.target_system, msg.target_component):
-                self._command(now, msg)
+                self._command(conn, now, msg)
             elif kind == "HEARTBEAT":
                 self.peer_heartbeats.append(msg)
 
-    def _command(self, now: float, msg: Any) -> None:
+    def _command(self, conn: Any, now: float, msg: Any) -> None:
         if msg.command == MAV.MAV_CMD_DO_SET_MODE:
             mode = self.autopilot.mode_from_request(int(msg.param1), int(msg.param2), int(msg.param3))
             result = self._after_change(lambda: self.autopilot.request_mode(now, mode))
@@ -221,27 +275,30 @@ class SimulatedVehicle:
             result = self._after_change(lambda: self.autopilot.request_arm(now, arm, force))
         else:
             result = MAV.MAV_RESULT_UNSUPPORTED
-        self.conn.mav.command_ack_send(msg.command, result)
+        conn.mav.command_ack_send(msg.command, result)
         self.acks.append((msg.command, result))
 
     def _send_heartbeat(self) -> None:
         base_mode, custom_mode, status = self.autopilot.heartbeat()
-        self.conn.mav.heartbeat_send(
-            MAV.MAV_TYPE_QUADROTOR, self.autopilot.mav_autopilot, base_mode, custom_mode, status
-        )
+        for conn in self._links():
+            conn.mav.heartbeat_send(
+                MAV.MAV_TYPE_QUADROTOR, self.autopilot.mav_autopilot, base_mode, custom_mode, status
+            )
         self.heartbeats_sent += 1
 
     def _send_telemetry(self, now: float) -> None:
         ms = int(1000 * (now - self._t0)) & 0xFFFFFFFF
         s = self.state
-        self.conn.mav.attitude_send(ms, 0.0, 0.0, s.yaw, 0.0, 0.0, s.yaw_rate)
-        self.conn.mav.local_position_ned_send(ms, *s.position, *s.velocity)
+        for conn in self._links():
+            conn.mav.attitude_send(ms, 0.0, 0.0, s.yaw, 0.0, 0.0, s.yaw_rate)
+            conn.mav.local_position_ned_send(ms, *s.position, *s.velocity)
 
     def _send_texts(self) -> None:
         texts = self.autopilot.texts
         while texts:
             severity, text = texts.popleft()
-            self.conn.mav.statustext_send(severity, text.encode())
+            for conn in self._links():
+                conn.mav.statustext_send(severity, text.encode())
             self.statustexts.append((severity, text))
 
 
