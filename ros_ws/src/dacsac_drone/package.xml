@@ -9,6 +9,10 @@
 
   <depend>rclpy</depend>
   <exec_depend>dacsac_ros</exec_depend>
+  <exec_depend>uav_sim</exec_depend>
+  <exec_depend>dacsac_policy</exec_depend>
+  <exec_depend>dacsac_trainer</exec_depend>
+  <depend>sensor_msgs</depend>
   <depend>std_msgs</depend>
   <depend>std_srvs</depend>
   <depend>nav_msgs</depend>
