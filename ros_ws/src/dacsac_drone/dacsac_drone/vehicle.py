@@ -8,7 +8,7 @@ follows each autopilot's rules for the messages the bridge and a ground station 
 (dacsac_drone.autopilots; sources in docs/real_drone.md):
 
   in   SET_POSITION_TARGET_LOCAL_NED, SET_MODE, COMMAND_LONG (MAV_CMD_DO_SET_MODE,
-       MAV_CMD_COMPONENT_ARM_DISARM; answered with COMMAND_ACK), HEARTBEAT (recorded)
+       MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_NAV_LAND; answered with COMMAND_ACK), HEARTBEAT (recorded)
   out  HEARTBEAT (heartbeat_rate_hz, and at once after a mode or arming change) with base_mode /
        custom_mode / armed flag, ATTITUDE and LOCAL_POSITION_NED at rate_hz (50 Hz), STATUSTEXT
 
@@ -273,6 +273,8 @@ class SimulatedVehicle:
         elif msg.command == MAV.MAV_CMD_COMPONENT_ARM_DISARM:
             arm, force = msg.param1 > 0.5, int(msg.param2) == FORCE_DISARM_MAGIC
             result = self._after_change(lambda: self.autopilot.request_arm(now, arm, force))
+        elif msg.command == MAV.MAV_CMD_NAV_LAND:  # land here (both autopilots take it in flight)
+            result = self._after_change(lambda: self.autopilot.request_mode(now, self.autopilot.land_mode))
         else:
             result = MAV.MAV_RESULT_UNSUPPORTED
         conn.mav.command_ack_send(msg.command, result)
