@@ -26,5 +26,7 @@ setup(
     ),
     license="Apache-2.0",
     entry_points={"console_scripts": ["mavlink_bridge = dacsac_drone.mavlink_bridge:main",
-                                      "sim_vehicle = dacsac_drone.vehicle:main"]},
+                                      "sim_vehicle = dacsac_drone.vehicle:main",
+                                      "vehicle_node = dacsac_drone.vehicle_node:main",
+                                      "mission_node = dacsac_drone.mission_node:main"]},
 )

@@ -25,6 +25,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("collect", "dacsac_trainer.bags.collect", "fly N episodes (trained, noisy or random) and record a bag"),
     ("train-offline", "dacsac_trainer.bags.offline", "train DAC-SAC from recorded bags alone (SAC + BC)"),
     ("bag", "dacsac_trainer.bags.tools", "bag info | reindex | export: what a bag holds, repair, arrays"),
+    ("fly-mavlink", "dacsac_drone.fly", "fly the real-drone chain over MAVLink in a simulated world"),
 ]
 
 BENCH_COMMANDS: list[tuple[str, str, str]] = [
