@@ -9,7 +9,8 @@ Chain starts, each in its own process group (dacsac_trainer's Supervisor), on th
   mission   dacsac_drone mission_node
 Operator (in this process) is a ROS node on a spinning thread with what the tests and fly-mavlink need:
 the bridge's enable, sim/reset, sim/cut_link, sim/camera_pause, mission/reset and its parameters, and
-the newest sim/status, mission/state and bridge diagnostics. Every wait is for an event, with a timeout.
+the newest sim/status, mission/state, bridge diagnostics and when the policy last sent a live
+(non-zero) cmd_vel. Every wait is for an event, with a timeout.
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ from __future__ import annotations
 import json
 import socket
 import threading
+import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +29,7 @@ import rclpy
 from dacsac_trainer.launcher.config import ProcessSpec
 from dacsac_trainer.launcher.supervise import Child, Supervisor, child_environment
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -106,6 +110,7 @@ class Operator:
         self.node = rclpy.create_node("fly_operator", namespace=namespace or "/", context=self.context)
         self.cond = threading.Condition()
         self.status: dict[str, Any] = {}
+        self.history: deque[dict[str, Any]] = deque(maxlen=1200)  # recent sim/status messages
         self.mission_state = ""
         self.mission_history: list[str] = []
         self.bridge: dict[str, str] = {}
@@ -114,6 +119,8 @@ class Operator:
         n.create_subscription(String, "sim/status", self._on_status, 10)
         n.create_subscription(String, "mission/state", self._on_mission, _latched())
         n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 10)
+        self.last_live_cmd = -1.0  # monotonic time of the newest non-zero cmd_vel of the policy
+        n.create_subscription(TwistStamped, "cmd_vel", self._on_cmd, 10)
         self.clients = {name: n.create_client(kind, name) for name, kind in (
             ("enable", SetBool), ("sim/reset", Trigger), ("sim/cut_link", SetBool),
             ("sim/camera_pause", SetBool), ("mission/reset", Trigger))}
@@ -134,7 +141,15 @@ class Operator:
     def _on_status(self, msg: String) -> None:
         with self.cond:
             self.status = json.loads(msg.data)
+            self.history.append(self.status)
             self.cond.notify_all()
+
+    def _on_cmd(self, msg: TwistStamped) -> None:
+        t = msg.twist
+        if any(v != 0.0 for v in (t.linear.x, t.linear.y, t.linear.z, t.angular.z)):
+            with self.cond:
+                self.last_live_cmd = time.monotonic()
+                self.cond.notify_all()
 
     def _on_mission(self, msg: String) -> None:
         with self.cond:
@@ -173,8 +188,16 @@ class Operator:
         response = self._result(client.call_async(request), timeout, name)
         return bool(response.success), str(response.message)
 
-    def enable(self, on: bool) -> tuple[bool, str]:
-        return self.call("enable", on)
+    def enable(self, on: bool, attempts: int = 4) -> tuple[bool, str]:
+        """The bridge's enable. A request sent before a restarted bridge's service has matched this
+        client is lost (DDS), so an unanswered request is sent again (enable is idempotent)."""
+        for attempt in range(attempts):
+            try:
+                return self.call("enable", on, timeout=2.5)
+            except TimeoutError:
+                if attempt == attempts - 1:
+                    raise
+        raise AssertionError("unreachable")
 
     def set_mission(self, values: dict[str, float]) -> None:
         if not self.mission_params.wait_for_services(timeout_sec=10.0):

@@ -7,11 +7,14 @@ On its own ROS domain it starts the simulated vehicle (dacsac_drone vehicle_node
 Copter rules, a RealSense-style 16UC1 depth driver at --camera-rate), policy_node with
 dacsac_bringup/config/drone.yaml, mavlink_bridge with drone.yaml and the mission node
 (dacsac_drone.chain). Each round: the vehicle is put back at CorridorEnv's start pose for seed +
-round, the operator tells the mission where the goal and safety zone lie relative to where the
-drone now stands, and the scripted pilot (dacsac_drone.pilot) arms, switches to OFFBOARD / GUIDED
-and enables the bridge. The round ends at a collision or height overrun (the vehicle's judge, as
-CorridorEnv decides), on arrival in the world's safety zone, when the mission aborts, or after
---time-limit s (timeout, as eval's max_steps: 400 steps of 0.25 s = 100 s); then the pilot takes over.
+round; the operator tells the mission where the goal and safety zone lie relative to where the
+drone now stands and waits for the policy's first live command (a pre-flight check); the scripted
+pilot (dacsac_drone.pilot) arms, switches to OFFBOARD / GUIDED and enables the bridge. The round
+ends at a collision or height overrun (the vehicle's judge, as CorridorEnv decides), on arrival in
+the world's safety zone, when the mission aborts, or after --time-limit s (timeout, as eval's
+max_steps: 400 steps of 0.25 s = 100 s); then the pilot takes over. Should the bridge drop to hold
+by itself mid-round (no live command for cmd_timeout), the pilot engages again, as a pilot would
+(at most 3 times); each such hold is listed in the round's "holds".
 
 Reported per round and in total as `dacsac eval` does (success rate, outcomes: arrived, collision,
 max_steps = timeout, height_overrun, aborted), plus flight time (s, enable to the end), min height
@@ -45,10 +48,11 @@ from uav_sim.world import World, load_world
 
 from dacsac_drone.chain import DEFAULT_CHECKPOINT, Chain, ChainConfig
 from dacsac_drone.modes import ARDUPILOT, PX4
-from dacsac_drone.pilot import ScriptedPilot
+from dacsac_drone.pilot import PilotError, ScriptedPilot
 
 OUTCOMES = ("arrived", "collision", "max_steps", "height_overrun", "aborted")
 EVAL_TIME_LIMIT_S = 400 * 0.25  # dacsac eval's max_steps x control_period
+MAX_REENGAGE = 3
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -112,6 +116,8 @@ def prepare_round(chain: Chain, world: World) -> int:
     if not ok or not text.startswith("waiting"):
         raise RuntimeError(f"mission/reset: {text}")
     op.wait_for(lambda: op.mission_state.startswith("waiting"), 10, "mission waiting")
+    asked = time.monotonic()  # pre-flight check: the policy answers with a live command
+    op.wait_for(lambda: op.last_live_cmd > asked, 15, "a live cmd_vel from policy_node")
     return number
 
 
@@ -126,7 +132,20 @@ def fly_round(chain: Chain, pilot: ScriptedPilot, number: int, time_limit: float
         return (s.get("outcome") != "running" or m.startswith("aborted") or m == "arrived"
                 or time.monotonic() - started > time_limit or bool(chain.dead()))
 
-    op.wait_for(ended, time_limit + 30.0, f"the end of round {number}")
+    holds: list[str] = []  # the bridge dropped to hold by itself (a stale command): the pilot re-engages
+    while True:
+        op.wait_for(lambda: ended() or op.mission_state.startswith("waiting: paused"), time_limit + 30.0,
+                    f"the end of round {number}")
+        if ended():
+            break
+        holds.append(op.bridge.get("last_event", ""))
+        if len(holds) > MAX_REENGAGE:
+            op.wait_for(ended, time_limit + 30.0, f"the end of round {number}")
+            break
+        try:
+            pilot.engage(timeout=15.0)
+        except PilotError as exc:
+            holds.append(f"re-engage failed: {exc}")
     if op.mission_state == "arrived" and op.status.get("outcome") == "running":
         # the mission's zone edge and the world's may differ by centimetres: let the judge see it
         with contextlib.suppress(TimeoutError):
@@ -144,7 +163,7 @@ def fly_round(chain: Chain, pilot: ScriptedPilot, number: int, time_limit: float
         pilot.take_over()
     return {"round": number, "outcome": outcome, "mission": mission, "flight_time_s": round(end - started, 3),
             "min_height_m": s.get("min_height"), "end_position": s.get("position"),
-            "latency_ms": s.get("latency_ms"), "dead": chain.dead()}
+            "latency_ms": s.get("latency_ms"), "holds": holds, "dead": chain.dead()}
 
 
 def summarize(rounds: list[dict[str, Any]]) -> dict[str, Any]:
@@ -155,7 +174,7 @@ def summarize(rounds: list[dict[str, Any]]) -> dict[str, Any]:
     heights = [r["min_height_m"] for r in rounds if r["min_height_m"] is not None]
     return {
         "rounds": n, "successes": counts["arrived"], "success_rate": counts["arrived"] / n if n else 0.0,
-        "outcomes": counts,
+        "outcomes": counts, "rounds_with_holds": sum(bool(r.get("holds")) for r in rounds),
         "mean_flight_time_arrived_s": round(sum(arrived) / len(arrived), 2) if arrived else None,
         "min_height_m": min(heights) if heights else None,
         "latency_ms_p50_median": _median([x["p50"] for x in lat]),

@@ -17,7 +17,8 @@ States (MissionState; `reason` says why for aborted and paused):
   arrived   the vehicle entered the safety zone: hold (and land with land_on_arrival).
   aborted   the goal is unreachable (the safety zone or goal outside the mission geofence), behind
             the start, the vehicle left the mission geofence, or the time limit passed: hold.
-In arrived and aborted the mission keeps asking for hold whenever the bridge reports enabled.
+In arrived and aborted the mission keeps asking for hold whenever the bridge reports enabled. The
+bridge's state comes from its reports (on_bridge); one older than bridge_timeout_s means not enabled.
 """
 
 from __future__ import annotations
@@ -53,7 +54,8 @@ def overlaps(a: Box, b: Box) -> bool:
 @dataclass(frozen=True)
 class MissionConfig:
     """Goal point (the policy's heading target) and safety zone and geofence, corridor frame (m).
-    Defaults fit uav_sim's Env1-3 seen from their start pose (goal 52.5 m ahead); time_limit_s 0 = none."""
+    Defaults fit uav_sim's Env1-3 seen from their start pose (goal 52.5 m ahead); time_limit_s 0 = none;
+    a bridge report older than bridge_timeout_s counts as "not enabled" (a dead bridge enables nothing)."""
 
     goal_x: float = 52.5
     goal_y: float = 0.0
@@ -61,6 +63,7 @@ class MissionConfig:
     fence: Box = field(default_factory=lambda: Box(-2.0, 54.0, -5.5, 5.5))
     time_limit_s: float = 0.0
     land_on_arrival: bool = False
+    bridge_timeout_s: float = 3.0
 
     def problem(self) -> str | None:
         """Why this mission cannot be flown, or None."""
@@ -108,7 +111,7 @@ class Mission:
         self.frame: CorridorFrame | None = None
         self.frame_fixed = False
         self.pose: tuple[float, float, float, float] | None = None  # odom x, y, z, yaw
-        self.bridge_enabled = False
+        self._bridge: tuple[float, bool] | None = None  # (time, enabled) of the newest bridge report
         self.flight_started: float | None = None
         self.arrival_position: tuple[float, float] | None = None  # corridor frame
 
@@ -138,8 +141,12 @@ class Mission:
         if self.state is MissionState.WAITING and not self.frame_fixed:
             self._track()
 
-    def on_bridge(self, enabled: bool) -> None:
-        self.bridge_enabled = enabled
+    def on_bridge(self, now: float, enabled: bool) -> None:
+        self._bridge = (now, enabled)
+
+    def bridge_enabled(self, now: float) -> bool:
+        b = self._bridge
+        return b is not None and b[1] and now - b[0] <= self.config.bridge_timeout_s
 
     def goal_odom(self) -> tuple[float, float] | None:
         """The goal point in odom (m), once the corridor frame is known."""
@@ -156,17 +163,17 @@ class Mission:
 
     def update(self, now: float) -> list[Action]:
         """Advance the state machine; the actions to take now."""
-        s = self.state
+        s, enabled = self.state, self.bridge_enabled(now)
         if s in (MissionState.ARRIVED, MissionState.ABORTED):
-            return [Action.HOLD] if self.bridge_enabled else []
-        if s is MissionState.WAITING and self.bridge_enabled and self.pose is not None:
+            return [Action.HOLD] if enabled else []
+        if s is MissionState.WAITING and enabled and self.pose is not None:
             if not self.frame_fixed:
                 self._track()
                 self.frame_fixed = True
             if self.flight_started is None:
                 self.flight_started = now
             self.state, self.reason = MissionState.FLYING, ""
-        elif s is MissionState.FLYING and not self.bridge_enabled:
+        elif s is MissionState.FLYING and not enabled:
             self.state, self.reason = MissionState.WAITING, "paused: the bridge is in hold"
             return []
         if self.state is not MissionState.FLYING:

@@ -54,6 +54,8 @@ PARAMETERS: ParameterTable = {
     "fence_y_max": (5.5, "mission geofence, corridor y max (m)", float_range(-1e4, 1e4), False),
     "time_limit": (0.0, "s of flight before the mission aborts (0 = none)", float_range(0.0, 1e5), False),
     "land_on_arrival": (False, "land (MAV_CMD_NAV_LAND over land_url) after the hold on arrival", {}, True),
+    "bridge_timeout": (3.0, "s after which the bridge's last report no longer counts (then: not enabled)",
+                       float_range(0.1, 60.0), True),
     "land_url": ("", "pymavlink URL to the autopilot for the land command ('' = none)", {}, True),
     "auto_start": (True, "start (waiting) at once instead of idle until mission/reset", {}, True),
     "bridge_node": ("mavlink_bridge", "the bridge node's name in this namespace", {}, True),
@@ -67,7 +69,7 @@ def mission_config(p: dict[str, Any]) -> MissionConfig:
     return MissionConfig(
         p["goal_x"], p["goal_y"], Box(p["zone_x_min"], p["zone_x_max"], p["zone_y_min"], p["zone_y_max"]),
         Box(p["fence_x_min"], p["fence_x_max"], p["fence_y_min"], p["fence_y_max"]), p["time_limit"],
-        p["land_on_arrival"])
+        p["land_on_arrival"], p["bridge_timeout"])
 
 
 class MissionNode(Node):
@@ -107,13 +109,13 @@ class MissionNode(Node):
         for status in msg.status:
             if status.hardware_id == self._bridge_id:
                 values = {kv.key: kv.value for kv in status.values}
-                self.mission.on_bridge(values.get("state") == "enabled")
+                self.mission.on_bridge(time.monotonic(), values.get("state") == "enabled")
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         try:
             values = {name: self.get_parameter(name).value for name in PARAMETERS}
             old, self.mission = self.mission, Mission(mission_config(values))
-            self.mission.pose, self.mission.bridge_enabled = old.pose, old.bridge_enabled
+            self.mission.pose = old.pose  # the bridge's state: from its next report
             self.mission.start(time.monotonic())
             self._published_goal = None
             self._update()

@@ -12,7 +12,7 @@ def flying(config: MissionConfig, pose: tuple[float, float, float, float]) -> Mi
     m = Mission(config)
     m.start(0.0)
     m.on_pose(*pose)
-    m.on_bridge(True)
+    m.on_bridge(0.0, True)
     assert m.update(0.0) == []
     assert m.state is MissionState.FLYING
     return m
@@ -28,7 +28,7 @@ def test_the_corridor_frame_follows_the_vehicle_until_enable_then_stays() -> Non
     m.on_pose(5.0, -2.0, 1.5, math.pi / 2)  # moved before enable: the frame moves with it
     gx, gy = m.goal_odom()
     assert (gx, gy) == pytest.approx((5.0 - 2.0, -2.0 + 10.0))
-    m.on_bridge(True)
+    m.on_bridge(1.0, True)
     m.update(1.0)
     assert m.state is MissionState.FLYING
     m.on_pose(5.5, 3.0, 1.5, 0.3)  # flying: the frame is fixed where it was enabled
@@ -39,14 +39,15 @@ def test_the_corridor_frame_follows_the_vehicle_until_enable_then_stays() -> Non
 def test_arrival_holds_and_keeps_holding_when_enabled_again() -> None:
     m = flying(MissionConfig(goal_x=10.0, zone=Box(9.0, 11.0, -1.0, 1.0)), (0.0, 0.0, 1.5, math.pi))
     m.on_pose(-8.9, 0.2, 1.5, math.pi)  # 8.9 m along a heading of 180 deg: not yet
+    m.on_bridge(1.0, True)
     assert m.update(1.0) == [] and m.state is MissionState.FLYING
     m.on_pose(-9.1, 0.2, 1.5, math.pi)
     assert m.update(2.0) == [Action.HOLD]
     assert m.text == "arrived"
     assert m.update(2.1) == [Action.HOLD]  # the bridge still says enabled
-    m.on_bridge(False)
+    m.on_bridge(2.2, False)
     assert m.update(2.2) == []
-    m.on_bridge(True)  # a new enable after arrival is held again
+    m.on_bridge(3.0, True)  # a new enable after arrival is held again
     assert m.update(3.0) == [Action.HOLD] and m.state is MissionState.ARRIVED
 
 
@@ -71,7 +72,7 @@ def test_a_goal_that_cannot_be_flown_is_aborted_with_a_reason(config: MissionCon
     assert m.state is MissionState.ABORTED
     assert m.text.startswith("aborted: ") and words in m.reason
     m.on_pose(0.0, 0.0, 1.5, 0.0)
-    m.on_bridge(True)
+    m.on_bridge(1.0, True)
     assert m.update(1.0) == [Action.HOLD]  # never flies: an enable is answered with hold
 
 
@@ -85,28 +86,39 @@ def test_leaving_the_mission_geofence_aborts() -> None:
 def test_a_pause_keeps_the_frame_and_a_new_enable_flies_on() -> None:
     m = flying(MissionConfig(goal_x=10.0), (0.0, 0.0, 1.5, 0.0))
     m.on_pose(3.0, 0.0, 1.5, 0.0)
-    m.on_bridge(False)  # the pilot took over
+    m.on_bridge(1.0, False)  # the pilot took over
     assert m.update(1.0) == []
     assert m.state is MissionState.WAITING and "paused" in m.text
     m.on_pose(3.5, 1.0, 1.5, 1.0)
     assert m.goal_odom() == pytest.approx((10.0, 0.0))  # not re-anchored at the new pose
-    m.on_bridge(True)
+    m.on_bridge(2.0, True)
     m.update(2.0)
     assert m.state is MissionState.FLYING and m.reason == ""
 
 
 def test_the_time_limit_aborts_a_flight() -> None:
     m = flying(MissionConfig(time_limit_s=30.0), (0.0, 0.0, 1.5, 0.0))
+    m.on_bridge(29.0, True)
     assert m.update(29.0) == []
+    m.on_bridge(30.5, True)
     assert m.update(30.5) == [Action.HOLD]
     assert m.text == "aborted: time limit 30 s"
+
+
+def test_a_silent_bridge_counts_as_not_enabled() -> None:
+    m = flying(MissionConfig(bridge_timeout_s=1.0), (0.0, 0.0, 1.5, 0.0))
+    assert m.update(0.9) == [] and m.state is MissionState.FLYING
+    assert m.update(1.2) == [] and m.text == "waiting: paused: the bridge is in hold"
+    m.on_bridge(5.0, True)  # a bridge (restarted) reports enabled again
+    m.update(5.0)
+    assert m.state is MissionState.FLYING
 
 
 def test_reset_forgets_the_frame() -> None:
     m = flying(MissionConfig(goal_x=10.0), (0.0, 0.0, 1.5, 0.0))
     m.reset()
     assert m.state is MissionState.IDLE and m.frame is None
-    m.on_bridge(False)
+    m.on_bridge(5.0, False)
     m.start(5.0)
     m.on_pose(20.0, 0.0, 1.5, 0.0)
     assert m.goal_odom() == pytest.approx((30.0, 0.0))

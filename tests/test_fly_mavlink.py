@@ -1,0 +1,212 @@
+"""The whole real-drone chain as processes: vehicle_node (PX4 / ArduPilot over MAVLink, a uav_sim world,
+a RealSense-style driver), policy_node with drone.yaml and the shipped actor, mavlink_bridge with
+drone.yaml, mission_node; the scripted pilot flies it over its own MAVLink link (dacsac_drone.chain,
+the same code `dacsac fly-mavlink` runs). One chain per autopilot is shared by its checks; every
+fault check starts a fresh round at the start pose and flies a few seconds. Every wait is for an
+event (a sim/status, mission/state or bridge diagnostics value) with a timeout; time windows are
+measured on the vehicle's own clock stamps.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from dacsac_drone.chain import DEPTH_TOPIC, INFO_TOPIC, Chain, ChainConfig
+from dacsac_drone.fly import mission_for_start, prepare_round
+from dacsac_drone.pilot import ScriptedPilot
+from dacsac_ros.qos import sensor_qos
+from sensor_msgs.msg import CameraInfo, Image
+from uav_sim.world import load_world
+
+pytestmark = pytest.mark.ros
+
+HEADING_DEG = 120.0  # the corridor is not aligned with any axis of the autopilot's frame
+WIDE_FENCE = {"fence_x_min": -100.0, "fence_x_max": 100.0, "fence_y_min": -100.0, "fence_y_max": 100.0}
+WORLD = load_world("env1")
+
+
+def zero(sp: list[float] | None) -> bool:
+    return sp is not None and all(abs(v) < 1e-9 for v in sp)
+
+
+def received_at(st: dict[str, Any]) -> float:
+    """When the vehicle received the newest setpoint of a status (monotonic s)."""
+    return st["t"] - st["last_setpoint_age_s"]
+
+
+class Flight:
+    """One chain and its pilot; helpers for the checks."""
+
+    def __init__(self, chain: Chain, pilot: ScriptedPilot) -> None:
+        self.chain, self.pilot, self.op = chain, pilot, chain.operator
+
+    def new_round(self, zone_ahead: float | None = None) -> dict[str, Any]:
+        """A fresh round, engaged, flying forward; returns the status at the start."""
+        prepare_round(self.chain, WORLD)
+        start = dict(self.op.status)
+        if zone_ahead is not None:  # a near safety zone: arrival after a few metres
+            params = mission_for_start(WORLD, start["position"], start["yaw"])
+            self.op.set_mission({**params, "zone_x_min": zone_ahead})
+            ok, text = self.op.call("mission/reset")
+            assert ok and text.startswith("waiting"), text
+        self.pilot.engage(timeout=15.0)
+        self.op.wait_for(lambda: self.op.mission_state == "flying", 5, "mission flying")
+        self.wait_moving()
+        return start
+
+    def wait_moving(self, timeout: float = 10.0, speed: float = 0.3) -> None:
+        self.op.wait_for(lambda: self.op.status.get("speed", 0.0) > speed
+                         and not zero(self.op.status.get("last_setpoint")), timeout, "the vehicle flying")
+
+    def wait_zero_after(self, t0: float, timeout: float) -> dict[str, Any]:
+        """The first status whose newest setpoint is zero and was received after t0."""
+        op = self.op
+        op.wait_for(lambda: zero(op.status.get("last_setpoint")) and received_at(op.status) > t0,
+                    timeout, "zero-velocity setpoints")
+        return dict(self.op.status)
+
+    def window(self, t0: float, seconds: float) -> list[dict[str, Any]]:
+        """The statuses from t0 to t0 + seconds (waits until the window has passed)."""
+        self.op.wait_for(lambda: self.op.status["t"] >= t0 + seconds, seconds + 5, f"{seconds} s of status")
+        return [s for s in list(self.op.history) if t0 <= s["t"] <= t0 + seconds]
+
+    def bridge(self, key: str, value: str, timeout: float = 6.0) -> None:
+        self.op.wait_for(lambda: self.op.bridge.get(key) == value, timeout, f"bridge {key} = {value}")
+
+
+def drift(statuses: list[dict[str, Any]]) -> float:
+    p0 = statuses[0]["position"]
+    return max(math.dist(p0, s["position"]) for s in statuses)
+
+
+@pytest.fixture
+def flight(request: pytest.FixtureRequest, ros_env: dict[str, str], tmp_path: Path) -> Iterator[Flight]:
+    cfg = ChainConfig(request.param, "env1", heading_deg=HEADING_DEG, seed=7, log_dir=tmp_path / "logs",
+                      namespace=f"/fly_test_{os.getpid()}", bridge=WIDE_FENCE)
+    chain = Chain(cfg, ros_env, int(ros_env["ROS_DOMAIN_ID"]))
+    pilot = None
+    try:
+        pilot = ScriptedPilot(chain.pilot_url, request.param, chain.operator.enable)
+        yield Flight(chain, pilot)
+    finally:
+        if pilot is not None:
+            pilot.close()
+        codes = chain.stop()
+        for name in ("vehicle", "mission"):
+            log = (tmp_path / "logs" / f"{name}.log").read_text()[-2000:]
+            assert codes.get(name) == 0, (name, codes, log)
+
+
+@pytest.mark.parametrize("flight", ["px4"], indirect=True)
+def test_px4_chain_flies_sees_arrives_and_survives_every_fault(flight: Flight) -> None:
+    f, op = flight, flight.op
+    images: list[Image] = []
+    infos: list[CameraInfo] = []
+    op.node.create_subscription(Image, DEPTH_TOPIC, images.append, sensor_qos(5))  # best effort
+    op.node.create_subscription(CameraInfo, INFO_TOPIC, infos.append, sensor_qos(5))
+    op.wait_for(lambda: bool(images) and bool(infos) and bool(op.status), 30, "depth, camera_info, status")
+    img, info = images[-1], infos[-1]
+    assert (img.encoding, img.width, img.height, img.step) == ("16UC1", 160, 120, 320)
+    fx = 80.0 / math.tan(math.radians(53.0))
+    assert list(info.k) == pytest.approx([fx, 0, 80.0, 0, fx, 59.0, 0, 0, 1])
+    assert info.header.stamp == img.header.stamp or infos[0].header.stamp.sec > 0
+
+    # mission: a goal behind the start or outside the geofence is aborted with a reason
+    for bad, words in (({"goal_x": -5.0, "zone_x_min": -6.0, "zone_x_max": -4.0}, "behind the start"),
+                       ({"goal_y": 30.0, "zone_y_min": 29.0, "zone_y_max": 31.0}, "unreachable")):
+        op.set_mission({**mission_for_start(WORLD, op.status["position"], op.status["yaw"]), **bad})
+        ok, text = op.call("mission/reset")
+        assert text.startswith("aborted: ") and words in text, text
+        op.wait_for(lambda words=words: words in op.mission_state, 5, "mission/state aborted")
+
+    # arrival in a near safety zone (corridor frame set at enable, 120 deg off North): hold, zero
+    start = f.new_round(zone_ahead=3.0)
+    op.wait_for(lambda: op.mission_state == "arrived", 20, "mission arrived")
+    f.bridge("state", "hold")
+    st = f.wait_zero_after(op.status["t"] - 0.05, 2.0)
+    moved = (st["position"][0] - start["position"][0], st["position"][1] - start["position"][1])
+    along = moved[0] * math.cos(start["yaw"]) + moved[1] * math.sin(start["yaw"])
+    assert 3.0 <= along < 4.5, (start, st)  # world metres along the start heading
+
+    # the pilot switches mode mid-flight: nothing forwarded until a new enable
+    f.new_round()
+    f.pilot.take_over()
+    f.bridge("state", "hold")
+    t0 = op.status["t"]
+    assert f.pilot.set_mode("OFFBOARD") == 0  # back in OFFBOARD, but no enable yet
+    held = f.window(t0 + 0.3, 1.5)
+    assert held and all(zero(s["last_setpoint"]) for s in held), held
+    assert op.mission_state.startswith("waiting: paused")
+    ok, text = op.enable(True)
+    assert ok, text
+    f.wait_moving()
+
+    # the camera stalls: zero velocity within 1 s (depth_timeout 0.3 s + watchdog), then hold
+    f.new_round()
+    ok, _ = op.call("sim/camera_pause", True)
+    t0 = op.status["t"]
+    st = f.wait_zero_after(t0, 3.0)
+    assert received_at(st) - t0 < 1.0
+    f.bridge("state", "hold")
+    op.call("sim/camera_pause", False)
+
+    # the MAVLink link is lost: PX4's offboard loss puts the vehicle in AUTO.LOITER, the bridge holds
+    f.new_round()
+    op.call("sim/cut_link", True)
+    op.wait_for(lambda: op.status["mode"] == "AUTO.LOITER", 4, "PX4 offboard-loss hold")
+    f.bridge("link_alive", "false")
+    assert drift(f.window(op.status["t"] + 1.0, 2.0)) < 0.1  # holding position
+    op.call("sim/cut_link", False)
+    f.bridge("link_alive", "true")
+
+    # the bridge dies: no setpoints, PX4's own failsafe (COM_OF_LOSS_T 1 s) holds
+    f.new_round()
+    f.chain.kill("bridge", signal.SIGKILL)
+    op.wait_for(lambda: op.status["mode"] == "AUTO.LOITER", 4, "PX4 failsafe after the bridge died")
+    f.chain.start("bridge")
+    f.bridge("link_alive", "true", timeout=20)
+
+    # policy_node dies mid-flight: zero setpoints within 0.5 s, drift < 0.5 m over 5 s, then the
+    # setpoint stream stops (cmd_timeout + stop_stream_after) and PX4 holds in AUTO.LOITER
+    f.new_round()
+    t_kill = op.status["t"]
+    f.chain.kill("policy", signal.SIGKILL)
+    st = f.wait_zero_after(t_kill, 2.0)
+    assert received_at(st) - t_kill < 0.5, st
+    assert drift(f.window(received_at(st), 5.0)) < 0.5
+    op.wait_for(lambda: op.status["mode"] == "AUTO.LOITER", 5, "PX4 offboard-loss hold")
+
+
+@pytest.mark.parametrize("flight", ["ardupilot"], indirect=True)
+def test_ardupilot_chain_guided_takeover_and_failsafes(flight: Flight) -> None:
+    f, op = flight, flight.op
+    f.new_round()
+    assert f.pilot.status.mode == "GUIDED"
+    f.pilot.take_over()  # LOITER
+    f.bridge("state", "hold")
+    op.wait_for(lambda: op.mission_state.startswith("waiting: paused"), 2, "mission paused")
+    f.pilot.give_back()
+    f.wait_moving()
+
+    # the bridge dies: ArduPilot flies the last velocity for GUID_TIMEOUT (3 s), then stops and holds
+    f.wait_moving(speed=0.6)  # past most of the enable ramp: a clear velocity to keep flying
+    t_kill = op.status["t"]
+    f.chain.kill("bridge", signal.SIGKILL)
+    op.wait_for(lambda: op.status["speed"] < 0.05, 6, "ArduPilot's guided timeout stop")
+    assert op.status["t"] - t_kill > 2.5 and op.status["mode"] == "GUIDED"
+    f.chain.start("bridge")
+    f.bridge("link_alive", "true", timeout=20)
+
+    # policy_node dies: zero setpoints within 0.5 s and the vehicle stays put
+    f.new_round()
+    t_kill = op.status["t"]
+    f.chain.kill("policy", signal.SIGKILL)
+    st = f.wait_zero_after(t_kill, 2.0)
+    assert received_at(st) - t_kill < 0.5, st
+    assert drift(f.window(received_at(st), 5.0)) < 0.5
