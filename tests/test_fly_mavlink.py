@@ -76,6 +76,16 @@ class Flight:
         self.op.wait_for(lambda: self.op.status["t"] >= t0 + seconds, seconds + 5, f"{seconds} s of status")
         return [s for s in list(self.op.history) if t0 <= s["t"] <= t0 + seconds]
 
+    def kill_policy(self) -> None:
+        """policy_node dies mid-flight: zero setpoints reach the vehicle within 0.5 s, and it drifts
+        less than 0.5 m over the next 5 s."""
+        self.new_round()
+        t_kill = self.op.status["t"]
+        self.chain.kill("policy", signal.SIGKILL)
+        st = self.wait_zero_after(t_kill, 2.0)
+        assert received_at(st) - t_kill < 0.5, st
+        assert drift(self.window(received_at(st), 5.0)) < 0.5
+
     def bridge(self, key: str, value: str, timeout: float = 6.0) -> None:
         self.op.wait_for(lambda: self.op.bridge.get(key) == value, timeout, f"bridge {key} = {value}")
 
@@ -174,12 +184,7 @@ def test_px4_chain_flies_sees_arrives_and_survives_every_fault(flight: Flight) -
 
     # policy_node dies mid-flight: zero setpoints within 0.5 s, drift < 0.5 m over 5 s, then the
     # setpoint stream stops (cmd_timeout + stop_stream_after) and PX4 holds in AUTO.LOITER
-    f.new_round()
-    t_kill = op.status["t"]
-    f.chain.kill("policy", signal.SIGKILL)
-    st = f.wait_zero_after(t_kill, 2.0)
-    assert received_at(st) - t_kill < 0.5, st
-    assert drift(f.window(received_at(st), 5.0)) < 0.5
+    f.kill_policy()
     op.wait_for(lambda: op.status["mode"] == "AUTO.LOITER", 5, "PX4 offboard-loss hold")
 
 
@@ -204,9 +209,4 @@ def test_ardupilot_chain_guided_takeover_and_failsafes(flight: Flight) -> None:
     f.bridge("link_alive", "true", timeout=20)
 
     # policy_node dies: zero setpoints within 0.5 s and the vehicle stays put
-    f.new_round()
-    t_kill = op.status["t"]
-    f.chain.kill("policy", signal.SIGKILL)
-    st = f.wait_zero_after(t_kill, 2.0)
-    assert received_at(st) - t_kill < 0.5, st
-    assert drift(f.window(received_at(st), 5.0)) < 0.5
+    f.kill_policy()
