@@ -18,7 +18,8 @@ The simulator's own instruments (not a drone's):
                    ended (ended_t, monotonic s), mode,
                    armed, world position (m) and yaw (rad), speed (m/s), min_height (m), setpoints this
                    round, the newest setpoint (FRD m/s, rad/s) and its age (s), latency from a depth
-                   frame's publication to the first MAVLink setpoint received after its cmd_vel (ms)
+                   frame's publication to the first MAVLink setpoint received after its cmd_vel (ms;
+                   only setpoints that carry motion count: hold setpoints answer no frame)
   sub  cmd_vel     geometry_msgs/TwistStamped: only to time that latency (the stamp names the frame)
   srv  sim/reset   std_srvs/Trigger: the next round: back to CorridorEnv's start pose for seed + round,
                    at rest, armed, in the pilot's hold mode (POSCTL / LOITER)
@@ -223,10 +224,13 @@ class VehicleNode(Node):
             self._pending.append((published, time.monotonic()))
 
     def _match_latencies(self) -> None:
-        """Each answered frame: the first setpoint the vehicle received after the answer arrived."""
+        """Each answered frame: the first setpoint the vehicle received after the answer arrived,
+        counted only when that setpoint carries motion (the bridge forwarding, not holding)."""
         if not self._pending:
             return
-        received = [s.t for s in self.vehicle.setpoints_since(self._pending[0][1])]
+        since = self.vehicle.setpoints_since(self._pending[0][1])
+        received = [s.t for s in since]
+        moving = [any(v != 0.0 for v in (s.msg.vx, s.msg.vy, s.msg.vz, s.msg.yaw_rate)) for s in since]
         i = 0
         while self._pending and i < len(received):
             published, answered = self._pending[0]
@@ -234,7 +238,8 @@ class VehicleNode(Node):
                 i += 1
             if i == len(received):
                 break
-            self._latencies.append(received[i] - published)
+            if moving[i]:
+                self._latencies.append(received[i] - published)
             self._pending.popleft()
 
     @guarded("status")
