@@ -46,13 +46,14 @@ from dacsac_ros.domains import (
 )
 from uav_sim.world import World, load_world
 
-from dacsac_drone.chain import DEFAULT_CHECKPOINT, Chain, ChainConfig
+from dacsac_drone.chain import BRIDGE_OVERRIDES, DEFAULT_CHECKPOINT, Chain, ChainConfig
 from dacsac_drone.modes import ARDUPILOT, PX4
 from dacsac_drone.pilot import PilotError, ScriptedPilot
 
 OUTCOMES = ("arrived", "collision", "max_steps", "height_overrun", "aborted")
 EVAL_TIME_LIMIT_S = 400 * 0.25  # dacsac eval's max_steps x control_period
 MAX_REENGAGE = 3
+DRONE_DEPTH_TIMEOUT_S = 0.3  # drone.yaml's policy_node depth_timeout
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -61,7 +62,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rounds", type=int, default=5, help="rounds to fly (default 5)")
     parser.add_argument("--checkpoint", type=Path, default=DEFAULT_CHECKPOINT, help="actor or checkpoint")
     parser.add_argument("--seed", type=int, default=20_000, help="round r starts as CorridorEnv seed + r")
-    parser.add_argument("--camera-rate", type=float, default=30.0, help="depth frames per second (30)")
+    parser.add_argument("--camera-rate", type=float, default=30.0,
+                        help="depth frames per second (30); below 6.7 Hz policy_node's depth_timeout and "
+                             "the bridge's cmd_timeout become two frame periods")
     parser.add_argument("--heading-deg", type=float, default=90.0,
                         help="compass heading of the corridor in the autopilot's frame (90 = East, "
                              "where drone.yaml's geofence lies)")
@@ -192,6 +195,9 @@ def run(args: argparse.Namespace, env: dict[str, str], domain_id: int) -> dict[s
     world = load_world(args.world)
     policy: dict[str, Any] = {}
     bridge: dict[str, Any] = {}
+    if 2.0 / args.camera_rate > DRONE_DEPTH_TIMEOUT_S:  # a slow camera: two frame periods of grace
+        policy["depth_timeout"] = 2.0 / args.camera_rate
+        bridge["cmd_timeout"] = max(BRIDGE_OVERRIDES["cmd_timeout"], 2.0 / args.camera_rate)
     if args.max_speed is not None:
         policy["max_speed"] = bridge["max_horizontal_speed"] = args.max_speed
     if args.max_yaw_rate_deg is not None:
