@@ -174,7 +174,10 @@ class Mission:
                 self.flight_started = now
             self.state, self.reason = MissionState.FLYING, ""
         elif s is MissionState.FLYING and not enabled:
-            self.state, self.reason = MissionState.WAITING, "paused: the bridge is in hold"
+            fresh = self._bridge is not None and now - self._bridge[0] <= self.config.bridge_timeout_s
+            why = "the bridge is in hold" if fresh else (
+                f"no report from the bridge for {self.config.bridge_timeout_s:g} s")
+            self.state, self.reason = MissionState.WAITING, f"paused: {why}"
             return []
         if self.state is not MissionState.FLYING:
             return []

@@ -108,7 +108,7 @@ def test_the_time_limit_aborts_a_flight() -> None:
 def test_a_silent_bridge_counts_as_not_enabled() -> None:
     m = flying(MissionConfig(bridge_timeout_s=1.0), (0.0, 0.0, 1.5, 0.0))
     assert m.update(0.9) == [] and m.state is MissionState.FLYING
-    assert m.update(1.2) == [] and m.text == "waiting: paused: the bridge is in hold"
+    assert m.update(1.2) == [] and m.text == "waiting: paused: no report from the bridge for 1 s"
     m.on_bridge(5.0, True)  # a bridge (restarted) reports enabled again
     m.update(5.0)
     assert m.state is MissionState.FLYING
