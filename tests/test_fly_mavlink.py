@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import os
 import signal
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -80,10 +81,13 @@ class Flight:
         """policy_node dies mid-flight: zero setpoints reach the vehicle within 0.5 s, and it drifts
         less than 0.5 m over the next 5 s."""
         self.new_round()
-        t_kill = self.op.status["t"]
+        t_kill = time.monotonic()  # the vehicle's stamps are on the same (system-wide) monotonic clock
         self.chain.kill("policy", signal.SIGKILL)
         st = self.wait_zero_after(t_kill, 2.0)
-        assert received_at(st) - t_kill < 0.5, st
+        late = [s for s in self.op.history if s["t"] > t_kill]
+        print(f"policy killed: zero setpoint {received_at(st) - t_kill:.3f} s later; bridge "
+              f"{self.op.bridge.get('last_event')}; setpoints {[s['last_setpoint'] for s in late][:12]}")
+        assert received_at(st) - t_kill < 0.5, (st, self.op.bridge)
         assert drift(self.window(received_at(st), 5.0)) < 0.5
 
     def bridge(self, key: str, value: str, timeout: float = 6.0) -> None:
