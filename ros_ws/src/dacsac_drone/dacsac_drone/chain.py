@@ -33,9 +33,10 @@ DEFAULT_CHECKPOINT = REPO_ROOT / "models" / "dacsac_env12_actor.safetensors"
 DEPTH_TOPIC = "camera/camera/depth/image_rect_raw"
 INFO_TOPIC = "camera/camera/depth/camera_info"
 # Where fly-mavlink departs from drone.yaml, and why: a 0.1 s diagnostics period lets the mission set
-# its corridor frame within 0.1 s of the enable; a 0.4 s cmd_timeout makes the bridge send zero
-# velocity within 0.5 s of the policy's last command (0.4 s + one 20 Hz setpoint period).
-BRIDGE_OVERRIDES: dict[str, Any] = {"diagnostics_period": 0.1, "cmd_timeout": 0.4}
+# its corridor frame within 0.1 s of the enable; a 0.3 s cmd_timeout (9 frames at 30 Hz) makes the
+# bridge send zero velocity within 0.5 s of the policy's death: 0.3 s + one 20 Hz setpoint period +
+# delivery measured 0.39-0.49 s with 0.4 s, too close to 0.5 s.
+BRIDGE_OVERRIDES: dict[str, Any] = {"diagnostics_period": 0.1, "cmd_timeout": 0.3}
 
 
 def free_udp_port() -> int:
