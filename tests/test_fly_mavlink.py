@@ -36,11 +36,6 @@ def zero(sp: list[float] | None) -> bool:
     return sp is not None and all(abs(v) < 1e-9 for v in sp)
 
 
-def received_at(st: dict[str, Any]) -> float:
-    """When the vehicle received the newest setpoint of a status (monotonic s)."""
-    return st["t"] - st["last_setpoint_age_s"]
-
-
 class Flight:
     """One chain and its pilot; helpers for the checks."""
 
@@ -57,7 +52,8 @@ class Flight:
             ok, text = self.op.call("mission/reset")
             assert ok and text.startswith("waiting"), text
         self.pilot.engage(timeout=15.0)
-        self.op.wait_for(lambda: self.op.mission_state == "flying", 5, "mission flying")
+        # after a bridge restart the mission hears the new bridge once discovery has matched them
+        self.op.wait_for(lambda: self.op.mission_state == "flying", 15, "mission flying")
         self.wait_moving()
         return start
 
@@ -65,12 +61,12 @@ class Flight:
         self.op.wait_for(lambda: self.op.status.get("speed", 0.0) > speed
                          and not zero(self.op.status.get("last_setpoint")), timeout, "the vehicle flying")
 
-    def wait_zero_after(self, t0: float, timeout: float) -> dict[str, Any]:
-        """The first status whose newest setpoint is zero and was received after t0."""
+    def wait_zero_after(self, t0: float, timeout: float) -> float:
+        """When (vehicle clock) the vehicle began receiving zero-velocity setpoints after t0."""
         op = self.op
-        op.wait_for(lambda: zero(op.status.get("last_setpoint")) and received_at(op.status) > t0,
+        op.wait_for(lambda: zero(op.status.get("last_setpoint")) and (op.status.get("zero_since") or 0) > t0,
                     timeout, "zero-velocity setpoints")
-        return dict(self.op.status)
+        return float(op.status["zero_since"])
 
     def window(self, t0: float, seconds: float) -> list[dict[str, Any]]:
         """The statuses from t0 to t0 + seconds (waits until the window has passed)."""
@@ -83,12 +79,10 @@ class Flight:
         self.new_round()
         t_kill = time.monotonic()  # the vehicle's stamps are on the same (system-wide) monotonic clock
         self.chain.kill("policy", signal.SIGKILL)
-        st = self.wait_zero_after(t_kill, 2.0)
-        late = [s for s in self.op.history if s["t"] > t_kill]
-        print(f"policy killed: zero setpoint {received_at(st) - t_kill:.3f} s later; bridge "
-              f"{self.op.bridge.get('last_event')}; setpoints {[s['last_setpoint'] for s in late][:12]}")
-        assert received_at(st) - t_kill < 0.5, (st, self.op.bridge)
-        assert drift(self.window(received_at(st), 5.0)) < 0.5
+        t_zero = self.wait_zero_after(t_kill, 2.0)
+        print(f"policy killed: zero setpoints from {t_zero - t_kill:.3f} s after the kill")
+        assert t_zero - t_kill < 0.5, (self.op.status, self.op.bridge)
+        assert drift(self.window(t_zero, 5.0)) < 0.5
 
     def bridge(self, key: str, value: str, timeout: float = 6.0) -> None:
         self.op.wait_for(lambda: self.op.bridge.get(key) == value, timeout, f"bridge {key} = {value}")
@@ -143,7 +137,8 @@ def test_px4_chain_flies_sees_arrives_and_survives_every_fault(flight: Flight) -
     start = f.new_round(zone_ahead=3.0)
     op.wait_for(lambda: op.mission_state == "arrived", 20, "mission arrived")
     f.bridge("state", "hold")
-    st = f.wait_zero_after(op.status["t"] - 0.05, 2.0)
+    f.wait_zero_after(op.status["t"] - 0.05, 2.0)
+    st = dict(op.status)
     moved = (st["position"][0] - start["position"][0], st["position"][1] - start["position"][1])
     along = moved[0] * math.cos(start["yaw"]) + moved[1] * math.sin(start["yaw"])
     assert 3.0 <= along < 4.5, (start, st)  # world metres along the start heading
@@ -164,9 +159,8 @@ def test_px4_chain_flies_sees_arrives_and_survives_every_fault(flight: Flight) -
     # the camera stalls: zero velocity within 1 s (depth_timeout 0.3 s + watchdog), then hold
     f.new_round()
     ok, _ = op.call("sim/camera_pause", True)
-    t0 = op.status["t"]
-    st = f.wait_zero_after(t0, 3.0)
-    assert received_at(st) - t0 < 1.0
+    t0 = time.monotonic()
+    assert f.wait_zero_after(t0, 3.0) - t0 < 1.0
     f.bridge("state", "hold")
     op.call("sim/camera_pause", False)
 

@@ -17,7 +17,8 @@ The simulator's own instruments (not a drone's):
                    (running / collision / arrived / height_overrun, as CorridorEnv decides) and when it
                    ended (ended_t, monotonic s), mode,
                    armed, world position (m) and yaw (rad), speed (m/s), min_height (m), setpoints this
-                   round, the newest setpoint (FRD m/s, rad/s) and its age (s), latency from a depth
+                   round, the newest setpoint (FRD m/s, rad/s) and its age (s), zero_since
+                   (when the newest run of zero-velocity setpoints began, monotonic s), latency from a depth
                    frame's publication to the first MAVLink setpoint received after its cmd_vel (ms;
                    only setpoints that carry motion count: hold setpoints answer no frame)
   sub  cmd_vel     geometry_msgs/TwistStamped: only to time that latency (the stamp names the frame)
@@ -253,6 +254,11 @@ class VehicleNode(Node):
                 v.setpoints.pop(0)
             ned, vel, yaw = v.state.position_tuple(), list(v.state.velocity), v.state.yaw
             last = v.setpoints[-1] if v.setpoints else None
+            zero_since = None  # receipt time of the first of the newest run of zero setpoints
+            for sp in reversed(v.setpoints):
+                if any(c != 0.0 for c in (sp.msg.vx, sp.msg.vy, sp.msg.vz, sp.msg.yaw_rate)):
+                    break
+                zero_since = sp.t
             mode, armed = v.autopilot.mode, v.autopilot.armed
             outcome, min_h, ended = self.judge.outcome, self.judge.min_height, self.judge.end_time
         pos = self.placement.ned_to_world(ned)
@@ -267,6 +273,7 @@ class VehicleNode(Node):
                 round(last.msg.vx, 4), round(last.msg.vy, 4), round(last.msg.vz, 4),
                 round(last.msg.yaw_rate, 4)],
             "last_setpoint_age_s": None if last is None else round(now - last.t, 3),
+            "zero_since": None if zero_since is None else round(zero_since, 4),
             "latency_ms": percentiles_ms(self._latencies),
             "frames": self.frames, "link_cut": v.link_cut, "camera_paused": self.camera_paused,
             "errors": self.errors + v.errors, "t": round(now, 3),
