@@ -14,8 +14,8 @@ Layers, lowest first (docs/architecture.md draws them):
 4. ``adapters``     nodes, the launcher, the recorder, collect, the ROS benches, the bridge.
 5. ``cli``          ``dacsac``.
 
-Packages: uav_sim and dacsac_policy know nothing of each other, dacsac_drone nothing of training;
-dacsac_trainer composes uav_sim and dacsac_policy.
+Packages: uav_sim and dacsac_policy know nothing of each other; dacsac_trainer composes them;
+dacsac_drone's simulated chain uses dacsac_trainer's process Supervisor (no learning).
 """
 
 from __future__ import annotations
@@ -70,6 +70,8 @@ PLACES: list[tuple[str, str]] = [
     ("dacsac_trainer.*", "core"),
     ("dacsac_drone.mavlink_bridge", "adapters"),
     ("dacsac_drone.fly", "adapters"),
+    ("dacsac_drone.chain", "adapters"),
+    ("dacsac_drone.ros_io", "adapters"),
     ("dacsac_drone", "core"),
     ("dacsac_drone.*", "core"),
 ]
@@ -79,7 +81,8 @@ PACKAGE_DEPS = {
     "uav_sim": {"dacsac_ros"},
     "dacsac_policy": {"dacsac_ros"},
     "dacsac_trainer": {"dacsac_ros", "uav_sim", "dacsac_policy"},
-    "dacsac_drone": {"dacsac_ros", "uav_sim", "dacsac_policy"},
+    # the simulated chain (fly-mavlink) starts its processes with dacsac_trainer's Supervisor
+    "dacsac_drone": {"dacsac_ros", "uav_sim", "dacsac_policy", "dacsac_trainer"},
 }
 # Top-level names of ROS client libraries and message packages.
 # (ament_index_python is not one: it only reads the ament index on disk, as bags.types does to find the
