@@ -534,10 +534,10 @@ def test_a_simulator_that_goes_silent_mid_episode_is_reset_again(ros_env: dict[s
     fake.node.create_service(Reset, "reset", accept)
     code, log = _trainer_beside(fake, ros_env, tmp_path, "the trainer to end at its time budget",
                                 namespaces="[mute]", wait_for_policy_s=0.0, episode_silence_s=1.0,
-                                time_budget_s=6.0, episodes=3, warn_period_s=0.0)
+                                time_budget_s=4.0, episodes=3, warn_period_s=0.0)
     assert code == 0, log
     silent = re.findall(r"\[mute\] no step_info for \d+ s while its episode ran", log)
     assert len(silent) >= 2 and len(calls) == len(silent), (calls, log)  # each silence: one more reset
-    assert "time budget 6 s reached" in log
+    assert "time budget 4 s reached" in log
     summary = json.loads((tmp_path / "out" / "trainer_summary.json").read_text())
     assert summary["episodes"] == 0 and summary["counters"]["lost_episodes"] == len(silent)
