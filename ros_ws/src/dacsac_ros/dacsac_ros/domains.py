@@ -233,6 +233,20 @@ def add_domain_argument(parser: argparse.ArgumentParser) -> None:
                              "discovery, else a domain no other live run on this host holds)")
 
 
+def enter_domain(stack: contextlib.ExitStack, prog: str, requested: int | None = None,
+                 environ: Mapping[str, str] | None = None) -> StackDomain | None:
+    """The stack's domain, reserved until ``stack`` closes and announced; None (the reason printed on
+    stderr) for an invalid id or when every id is held. Only the choice is guarded: an error of the
+    run inside the ``stack`` block stays the caller's."""
+    try:
+        domain = stack.enter_context(stack_domain(requested, environ))
+    except (ValueError, NoFreeDomainError) as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return None
+    announce_domain(prog, domain)
+    return domain
+
+
 def announce_domain(prog: str, domain: StackDomain, detail: str = "") -> None:
     """Print on stderr which domain ``prog``'s stack runs on, and the warning when it is shared."""
     print(f"{prog}: {detail}{domain.describe()}", file=sys.stderr, flush=True)

@@ -130,3 +130,17 @@ def test_all_domains_held_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> N
     finally:
         for s in sockets:
             s.close()
+
+
+def test_enter_domain_guards_the_choice_only(capsys: pytest.CaptureFixture[str]) -> None:
+    import contextlib
+
+    with contextlib.ExitStack() as stack:
+        assert domains.enter_domain(stack, "prog", None, {"ROS_DOMAIN_ID": "seven"}) is None
+    assert "prog: ROS_DOMAIN_ID must be an integer" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="the run's own"), contextlib.ExitStack() as stack:
+        domain = domains.enter_domain(stack, "prog", None, {})
+        assert domain is not None and domains.is_reserved(domain.domain_id)
+        assert f"prog: ROS_DOMAIN_ID={domain.domain_id}" in capsys.readouterr().err
+        raise ValueError("the run's own")  # not swallowed as a bad domain
+    assert not domains.is_reserved(domain.domain_id)

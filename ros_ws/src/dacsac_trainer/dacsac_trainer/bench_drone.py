@@ -23,6 +23,7 @@ zero-velocity command arrives. Prints one JSON object;
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -35,13 +36,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from dacsac_ros.domains import (
-    NoFreeDomainError,
-    add_domain_argument,
-    announce_domain,
-    child_domain_environment,
-    stack_domain,
-)
+from dacsac_ros.domains import StackDomain, add_domain_argument, child_domain_environment, enter_domain
 from dacsac_ros.stamps import stamp_to_ns
 
 REPO_ROOT = Path(__file__).resolve().parents[4]
@@ -89,15 +84,8 @@ def _percentile(values: list[float], q: float) -> float:
     return float(np.percentile(values, q)) if values else math.nan
 
 
-def run(args: argparse.Namespace) -> dict[str, Any]:
-    """The benchmark on the stack's own ROS domain (dacsac_ros.domains), reserved while it runs."""
-    with stack_domain(getattr(args, "domain_id", None), os.environ) as domain:
-        announce_domain("bench drone", domain)
-        return {**_run(args, domain.domain_id, child_domain_environment(domain)),
-                "ros_domain": domain.describe()}
-
-
-def _run(args: argparse.Namespace, domain: int, base_env: dict[str, str]) -> dict[str, Any]:
+def run(args: argparse.Namespace, domain: StackDomain) -> dict[str, Any]:
+    """The benchmark, the policy node and this driver on ``domain`` (dacsac_ros.domains)."""
     import rclpy
     from dacsac_ros.qos import latched_qos, reliable_qos, sensor_qos
     from geometry_msgs.msg import PoseStamped, TwistStamped
@@ -112,8 +100,9 @@ def _run(args: argparse.Namespace, domain: int, base_env: dict[str, str]) -> dic
     else:
         os.environ.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
     namespace = f"/bench_drone_{os.getpid()}"
-    env = {**base_env, "ROS_AUTOMATIC_DISCOVERY_RANGE": os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE",
-                                                                       "LOCALHOST")}
+    # after the profile: the policy node reads it from its environment too
+    env = {**child_domain_environment(domain),
+           "ROS_AUTOMATIC_DISCOVERY_RANGE": os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")}
     log = tempfile.NamedTemporaryFile("w+", prefix="bench_drone_", suffix=".log", delete=False)  # noqa: SIM115
     node_cmd = [sys.executable, "-m", "dacsac_policy.policy_node", "--ros-args", "--params-file",
                 str(args.params_file), "-p", f"checkpoint:={args.checkpoint}", "-r", f"__ns:={namespace}"]
@@ -122,7 +111,7 @@ def _run(args: argparse.Namespace, domain: int, base_env: dict[str, str]) -> dic
     proc = subprocess.Popen(node_cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
 
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain)
+    rclpy.init(context=context, domain_id=domain.domain_id)
     node = rclpy.create_node("bench_drone_driver", namespace=namespace, context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
@@ -246,11 +235,11 @@ def _run(args: argparse.Namespace, domain: int, base_env: dict[str, str]) -> dic
 
 
 def main(args: argparse.Namespace) -> int:
-    try:
-        report = run(args)
-    except (ValueError, NoFreeDomainError) as exc:  # a bad ROS_DOMAIN_ID / --domain-id, or no domain free
-        print(f"bench drone: {exc}", file=sys.stderr)
-        return 2
+    with contextlib.ExitStack() as stack:
+        domain = enter_domain(stack, "bench drone", args.domain_id)
+        if domain is None:
+            return 2
+        report = {**run(args, domain), "ros_domain": domain.describe()}
     text = json.dumps(report, indent=2)
     print(text)
     if args.json:

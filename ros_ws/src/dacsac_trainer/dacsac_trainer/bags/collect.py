@@ -24,8 +24,8 @@ outcome, reward).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
-import os
 import signal
 import sys
 import threading
@@ -33,14 +33,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from dacsac_ros.domains import (
-    NoFreeDomainError,
-    StackDomain,
-    add_domain_argument,
-    announce_domain,
-    requested_domain,
-    stack_domain,
-)
+from dacsac_ros.domains import StackDomain, add_domain_argument, enter_domain
 
 from dacsac_trainer.bags.collector import Collector
 from dacsac_trainer.bags.recorder import RECORDER_PREFIX
@@ -102,14 +95,9 @@ def main(args: argparse.Namespace) -> int:
     if args.policy != "random" and not Path(args.policy).is_file():
         print(f"collect: checkpoint {args.policy} not found", file=sys.stderr)
         return 2
-    try:
-        requested_domain(getattr(args, "domain_id", None))
-        with stack_domain(getattr(args, "domain_id", None), os.environ) as domain:
-            announce_domain("collect", domain)
-            return _collect(args, domain)
-    except (ValueError, NoFreeDomainError) as exc:
-        print(f"collect: {exc}", file=sys.stderr)
-        return 2
+    with contextlib.ExitStack() as stack:
+        domain = enter_domain(stack, "collect", args.domain_id)
+        return 2 if domain is None else _collect(args, domain)
 
 
 def _collect(args: argparse.Namespace, domain: StackDomain) -> int:
