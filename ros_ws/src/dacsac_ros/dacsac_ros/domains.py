@@ -175,11 +175,9 @@ class _Reservation:
     def __init__(self, only: int | None = None) -> None:
         selector = _RotatingSelector() if only is None else (lambda: only)
         self._cm = domain_coordinator.domain_id(selector)
-        self.domain_id: int | None = None
 
     def __enter__(self) -> int:
-        self.domain_id = self._cm.__enter__()
-        return self.domain_id
+        return self._cm.__enter__()
 
     def __exit__(self, *exc: object) -> None:
         self._cm.__exit__(None, None, None)

@@ -172,7 +172,7 @@ class ForeignTrafficWatch:
                 names.append(node_fqn(name, namespace))
         # Two nodes of one name are listed twice by the graph but their clients once per name query.
         names += ["(unnamed)"] * max(0, count - len(names))
-        return names[:count] if len(names) > count else names
+        return names[:count]
 
     def destroy(self) -> None:
         if self._timer is not None:

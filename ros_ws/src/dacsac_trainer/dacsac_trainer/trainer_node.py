@@ -327,15 +327,15 @@ class TrainerNode(Node):
         stats, version, payload, evaluation = result
         if payload is not None:
             self.version, self._payload = version, payload
+        episode_s = time.monotonic() - link.session.episode_started_at
         self.run.episode_done(stats, steps=ep.length, reward=ep.total_reward, outcome=ep.outcome,
-                              success=ep.success, world=str(self.p["world"]) or "sim",
-                              wall_s=time.monotonic() - link.session.episode_started_at)
+                              success=ep.success, world=str(self.p["world"]) or "sim", wall_s=episode_s)
         detached = job.detached
         if detached:
             self._detached -= 1
         else:
             link.session.episode_learned()
-        self._record(link, ep, stats)
+        self._record(link, ep, stats, episode_s)
         if evaluation is not None:
             self._report_evaluation(evaluation)
         if not detached and link.pushed_version != self.version:
@@ -359,9 +359,8 @@ class TrainerNode(Node):
         print(evaluation_line(self.run, ev), flush=True)
         self.get_logger().info(evaluation_text(self.run, ev))
 
-    def _record(self, link: SimLink, ep: FinishedEpisode, stats: Any) -> None:
-        row = episode_row(self.run, link.ns, ep, stats, self.version,
-                          time.monotonic() - link.session.episode_started_at)
+    def _record(self, link: SimLink, ep: FinishedEpisode, stats: Any, episode_s: float) -> None:
+        row = episode_row(self.run, link.ns, ep, stats, self.version, episode_s)
         self.run.log.append_csv(EPISODES_CSV, EPISODE_FIELDS, row)
         self.episode_log.append({k: row[k] for k in ("ns", "episode_id", "steps", "outcome")})
         self._emit_progress(row, link)
