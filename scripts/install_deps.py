@@ -7,11 +7,10 @@
 
 uv (a pinned wheel in constraints.txt, installed into the venv with pip first) downloads, unpacks and
 compiles the wheels to bytecode in parallel; pip does it one package at a time, which made the pinned
-set (torch and about 290 other wheels) the slowest part of a clean setup. docs/benchmarks.md (test
-suite time) has both measured. Bytecode is compiled at install time, as pip does, because Python
-cannot be relied on to cache it later: with PYTHONDONTWRITEBYTECODE set (as on this project's
-machines) every process would compile torch's modules again at each import, which doubled the test
-suite's time.
+set (torch and about 290 other wheels) the slowest part of a clean setup. Bytecode is compiled
+at install time, as pip does, because Python cannot be relied on to cache it later: with
+PYTHONDONTWRITEBYTECODE set (as on this project's machines) every process would compile torch's
+modules again at each import, which doubled the test suite's time.
 
 uv does not read pip's configuration, so the sources that pip is configured with on this machine are
 handed to it: every `find-links` location (pip.conf files and PIP_FIND_LINKS: a local wheel of
