@@ -2,6 +2,7 @@
 
 import copy
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from dacsac_trainer.config import BASELINES, DEFAULT_CONFIG_PATH, ConfigError, T
 from dacsac_trainer.learner import Learner
 from dacsac_trainer.rollout import run_episode
 from toy_env import ToyCorridor, small_overrides
+from uav_sim.config import EnvConfig
 
 
 def _params(learner: Learner) -> list[torch.Tensor]:
@@ -263,11 +265,14 @@ def test_config_extends_another_file(tmp_path):
     with pytest.raises(ConfigError, match="extend itself"):
         TrainConfig.from_yaml(loop)
     shipped = TrainConfig.from_yaml(DEFAULT_CONFIG_PATH.parent / "make_train_learner.yaml")
-    # make train's learner: default.yaml with 3-step targets and its evaluation schedule
+    # make train's learner: default.yaml with 3-step targets, its evaluation schedule, and for discrete
+    # and classified actors the one-speed table and a 0.1 log 3 target entropy (docs/learner.md)
     assert shipped.eval.stop_after_passes == 1
-    assert shipped.sac == dataclasses.replace(load_config().sac, n_step=3)
+    assert shipped.sac == dataclasses.replace(load_config().sac, n_step=3, discrete_target_entropy_ratio=0.1)
     assert shipped.network == load_config().network and shipped.buffer == load_config().buffer
-    assert shipped.env == {"v_min": 0.75}  # a 400-step flight at the slowest command covers the corridor
+    assert shipped.env["v_min"] == 0.75  # a 400-step flight at the slowest command covers the corridor
+    table = EnvConfig(**{**shipped.env, "action_mode": "discrete"}).discrete_table()
+    assert table == ((1.0, 0.0), (1.0, math.pi / 3), (1.0, -math.pi / 3))
 
 
 def _learning_rates(learner: Learner) -> dict[str, float]:
