@@ -22,6 +22,7 @@ REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "ros_ws" / "src" / "dacsac_trainer" / "config"
 ACTOR = REPO / "models" / "dacsac_env12_actor.safetensors"
 EPISODES = 3
+OFFLINE_UPDATES = 60  # what the checks need is a run with two evaluations; 300 updates cost ~2.5 s more CPU
 
 
 def _env() -> dict[str, str]:
@@ -169,9 +170,9 @@ def test_offline_training_gives_a_checkpoint_eval_flies(collected: Path, tmp_pat
         "--out",
         str(out),
         "--updates",
-        "300",
+        str(OFFLINE_UPDATES),
         "--eval-every",
-        "150",
+        str(OFFLINE_UPDATES // 2),  # two evaluations: best.pt and the final checkpoint
         "--eval-rounds",
         "1",
         "--config",
@@ -182,7 +183,7 @@ def test_offline_training_gives_a_checkpoint_eval_flies(collected: Path, tmp_pat
     data = json.loads((out / "data.json").read_text())
     assert data["episodes"] == EPISODES and data["transitions"] == sum(data["pool_sizes"].values())
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["total_updates"] == 300
+    assert summary["total_updates"] == OFFLINE_UPDATES
     from dacsac_trainer.checkpoint import read_checkpoint
 
     for name in ("best.pt", "checkpoint.pt"):  # both resumable with the offline data (docs/offline.md)
