@@ -142,20 +142,29 @@ def test_colcon_build_from_clean(tmp_path: Path) -> None:
 def test_dacsac_command_and_subcommand_help(capsys: pytest.CaptureFixture[str]) -> None:
     """The installed console script runs (top-level and one subcommand's help, as processes); every
     subcommand and bench sub-subcommand has a real --help, checked in this process through the same
-    parser (a process per subcommand cost ~1.7 s of imports each)."""
+    parser (a process per subcommand cost ~1.7 s of imports each), the same whether the parser holds
+    every command or, as `dacsac` builds it, only the one its command line names."""
     exe = shutil.which("dacsac")
     assert exe, "the dacsac command is not on PATH (make setup installs it into .venv/bin)"
     for argv in ([exe, "--help"], [exe, "bench", "ros", "--help"]):
         result = subprocess.run(argv, capture_output=True, text=True, timeout=60)
         assert result.returncode == 0 and "usage:" in result.stdout, (argv, result.stderr)
-    from dacsac_trainer.cli import BENCH_COMMANDS, COMMANDS, build_parser
+    from dacsac_trainer.cli import BENCH_COMMANDS, COMMANDS, build_parser, named_command
 
     names = [[name] for name, _, _ in COMMANDS] + [["bench", name] for name, _, _ in BENCH_COMMANDS]
     for argv in names:
-        with pytest.raises(SystemExit) as exit_info:
-            build_parser().parse_args([*argv, "--help"])
-        out = capsys.readouterr().out
-        assert exit_info.value.code == 0 and out.startswith("usage: dacsac " + " ".join(argv)), (argv, out)
+        helps = []
+        # the full parser, and the one `dacsac` builds for this command line (only its module imported)
+        for parser in (build_parser(), build_parser(only=named_command([*argv, "--help"]))):
+            with pytest.raises(SystemExit) as exit_info:
+                parser.parse_args([*argv, "--help"])
+            helps.append(capsys.readouterr().out)
+            assert exit_info.value.code == 0 and helps[-1].startswith("usage: dacsac " + " ".join(argv)), (
+                argv, helps[-1])
+        assert helps[0] == helps[1], argv
+    assert named_command(["ros-train", "--episodes", "3", "--out", "x"]) == ("ros-train",)
+    assert named_command(["bench", "drone", "--rate", "10"]) == ("bench", "drone")
+    assert named_command(["bench", "--help"]) == ("bench",) and named_command(["--help"]) == ()
 
 
 def test_env_sh_keeps_discovery_on_localhost() -> None:

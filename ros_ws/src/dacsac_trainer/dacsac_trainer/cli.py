@@ -1,8 +1,10 @@
 """The ``dacsac`` command: one argparse front end over the project's subcommands.
 
 Each subcommand lives in its own module exposing ``add_arguments(parser)`` and
-``main(args) -> int``. Modules are imported when the parser is built so that every
-subcommand has a real ``--help``.
+``main(args) -> int``. ``main`` imports only the module of the command it runs (its real ``--help``
+included); the others are listed by name and help line. Most modules import torch, about 2 s of CPU
+a process, which ``dacsac ros-train``, ``collect``, ``record`` and ``bench drone`` themselves do not
+need (their nodes are processes of their own). ``build_parser()`` with no selection imports them all.
 """
 
 from __future__ import annotations
@@ -40,33 +42,52 @@ BENCH_COMMANDS: list[tuple[str, str, str]] = [
 
 
 def _add_module_command(
-    subparsers: argparse._SubParsersAction, name: str, module: str, help_text: str
+    subparsers: argparse._SubParsersAction, name: str, module: str, help_text: str, load: bool = True
 ) -> None:
+    if not load:  # listed by name and help line only (main never lets such a parser read a command)
+        subparsers.add_parser(name, help=help_text, description=help_text)
+        return
     mod = importlib.import_module(module)
     parser = subparsers.add_parser(name, help=help_text, description=(mod.__doc__ or help_text).strip())
     mod.add_arguments(parser)
     parser.set_defaults(_entry=mod.main)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Build the full ``dacsac`` parser with every subcommand registered."""
+def named_command(argv: Sequence[str]) -> tuple[str, ...]:
+    """The (sub)command names ``argv`` selects, as argparse will read them: the first argument that is
+    not an option (the ``dacsac`` and ``bench`` parsers have no option but -h, which takes no value),
+    then, after ``bench``, the next one. () when none is named."""
+    names: list[str] = []
+    for arg in argv:
+        if arg.startswith("-"):
+            continue
+        names.append(arg)
+        if arg != "bench" or len(names) == 2:
+            break
+    return tuple(names)
+
+
+def build_parser(only: tuple[str, ...] | None = None) -> argparse.ArgumentParser:
+    """The ``dacsac`` parser with every subcommand registered; ``only`` (from ``named_command``): import
+    and register in full only that command's module, the others by name and help line."""
     parser = argparse.ArgumentParser(
         prog="dacsac",
         description="DAC-SAC depth-image obstacle avoidance for multirotor UAVs: train, evaluate, benchmark.",
     )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, module, help_text in COMMANDS:
-        _add_module_command(subparsers, name, module, help_text)
+        _add_module_command(subparsers, name, module, help_text, only is None or only == (name,))
     if BENCH_COMMANDS:
         bench = subparsers.add_parser("bench", help="speed benchmarks, printed and written as JSON")
         bench_sub = bench.add_subparsers(dest="bench_command", metavar="WHAT", required=True)
         for name, module, help_text in BENCH_COMMANDS:
-            _add_module_command(bench_sub, name, module, help_text)
+            _add_module_command(bench_sub, name, module, help_text, only is None or only == ("bench", name))
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(only=named_command(argv))
     args = parser.parse_args(argv)
     entry = getattr(args, "_entry", None)
     if entry is None:
