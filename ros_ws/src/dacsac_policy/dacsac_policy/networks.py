@@ -20,107 +20,16 @@ Every module here works on tensors only; nothing depends on the simulator or the
 from __future__ import annotations
 
 import math
-import struct
-from dataclasses import asdict, dataclass, field
-from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
 
+from dacsac_policy.network_config import ActorConfig, EncoderConfig
+
 LOG_STD_MIN = -5.0
 LOG_STD_MAX = 2.0
-
-
-@dataclass
-class EncoderConfig:
-    """Shape of the depth encoder.
-
-    input_size: network input side in pixels (square); the depth image is area-downsampled to it.
-    channels: output channels of conv1..conv4.
-    attention: False removes both self-attention layers (the "SAC without attention" baseline).
-    attention_layout: "late" puts both attention layers on the S/8 map (4x4 = 16 positions at S = 32:
-    after pool1 and after conv4); "early" puts attn1 on the S/4 map (8x8 = 64 positions, after conv2)
-    and attn2 after pool1.
-    feature_dim: width of the fully connected layer after the conv trunk.
-    state_dim: length of the heading state appended after the FC layer (0 for depth only).
-    """
-
-    input_size: int = 32
-    channels: tuple[int, int, int, int] = (8, 16, 16, 32)
-    attention: bool = True
-    attention_layout: str = "late"
-    attention_reduction: int = 8
-    feature_dim: int = 64
-    state_dim: int = 2
-
-    def __post_init__(self) -> None:
-        self.channels = tuple(int(c) for c in self.channels)  # YAML gives lists
-        if len(self.channels) != 4:
-            raise ValueError(f"EncoderConfig.channels needs 4 entries, got {self.channels}")
-        if self.attention_layout not in ("early", "late"):
-            raise ValueError(
-                f"EncoderConfig.attention_layout must be early or late, got {self.attention_layout!r}"
-            )
-        if self.input_size % 16 != 0 or self.input_size < 16:
-            raise ValueError(f"EncoderConfig.input_size must be a multiple of 16, got {self.input_size}")
-
-
-@dataclass
-class ActorConfig:
-    """Actor (policy) network and its action space.
-
-    kind: "gaussian" (SAC, tanh-squashed), "deterministic" (TD3) or "categorical" (SAC-Discrete).
-    action_low / action_high: physical bounds (m/s, rad/s) for continuous kinds.
-    n_actions: number of discrete actions for "categorical" (forward, left, right).
-    Bounds are kept at float32 precision, the precision the network computes and a payload stores
-    them in, so a config read back from any payload equals the one that made it.
-    """
-
-    encoder: EncoderConfig = field(default_factory=EncoderConfig)
-    kind: str = "gaussian"
-    hidden_dim: int = 128
-    action_low: tuple[float, ...] = (0.5, -1.0471975511965976)
-    action_high: tuple[float, ...] = (2.0, 1.0471975511965976)
-    n_actions: int = 3
-
-    def __post_init__(self) -> None:
-        if isinstance(self.encoder, dict):
-            self.encoder = EncoderConfig(**self.encoder)
-        self.action_low = tuple(_float32(v) for v in self.action_low)
-        self.action_high = tuple(_float32(v) for v in self.action_high)
-        if self.kind not in ("gaussian", "deterministic", "categorical"):
-            raise ValueError(
-                f"ActorConfig.kind must be gaussian, deterministic or categorical, got {self.kind!r}"
-            )
-        if len(self.action_low) != len(self.action_high):
-            raise ValueError("ActorConfig.action_low and action_high differ in length")
-        if any(hi <= lo for lo, hi in zip(self.action_low, self.action_high, strict=True)):
-            raise ValueError("ActorConfig.action_high must exceed action_low in every dimension")
-
-    @property
-    def action_dim(self) -> int:
-        """Length of the continuous action vector (1 index for categorical)."""
-        return self.n_actions if self.kind == "categorical" else len(self.action_low)
-
-    def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["encoder"]["channels"] = list(d["encoder"]["channels"])
-        d["action_low"] = list(d["action_low"])
-        d["action_high"] = list(d["action_high"])
-        return d
-
-    @staticmethod
-    def from_dict(d: dict[str, Any]) -> ActorConfig:
-        d = dict(d)
-        d["encoder"] = EncoderConfig(**d.get("encoder", {}))
-        return ActorConfig(**d)
-
-
-def _float32(value: float) -> float:
-    """``value`` rounded to the nearest float32, as a Python float."""
-    return struct.unpack("<f", struct.pack("<f", float(value)))[0]
 
 
 class ConvSelfAttention(nn.Module):

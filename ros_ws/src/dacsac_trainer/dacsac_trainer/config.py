@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from dacsac_policy.networks import EncoderConfig
+from dacsac_policy.network_config import EncoderConfig
 
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[1] / "config" / "default.yaml"
 SIM2REAL_CONFIG_PATH = DEFAULT_CONFIG_PATH.with_name("sim2real.yaml")  # the randomisation ranges

@@ -6,10 +6,11 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from dacsac_trainer.assembler import FinishedEpisode
-from dacsac_trainer.run import TrainingRun
+if TYPE_CHECKING:
+    from dacsac_trainer.assembler import FinishedEpisode
+    from dacsac_trainer.run import TrainingRun
 
 PROGRESS_PREFIX = "DACSAC_PROGRESS "
 EPISODES_CSV = "episodes.csv"
