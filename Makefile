@@ -56,7 +56,8 @@ lint: setup
 	bash -n docker/*.sh scripts/*.sh
 	if command -v shellcheck >/dev/null; then shellcheck docker/*.sh scripts/*.sh; fi
 
-# pytest-xdist: a test file per worker at a time (module fixtures start once); tests/domains.py gives
+# pytest-xdist: a test file per worker at a time (module fixtures start once), the longest files first
+# (tests/conftest.py, LONGEST_FIRST: --no-loadscope-reorder keeps that order); tests/domains.py gives
 # each worker its own ROS domains. Three workers on two cores: the ROS tests wait on process start-up
 # and DDS discovery, which a third worker fills (docs/benchmarks.md, test suite time).
 # TEST_WORKERS=0 runs the suite serially. Tests marked `serial` compare timings against a run of their
@@ -64,7 +65,7 @@ lint: setup
 # others, on a machine no other test loads; pytest's exit code 5 (PYTEST_ARGS selected none) is fine.
 TEST_WORKERS ?= 3
 test: lint
-	$(WITH_ENV) python -m pytest -n $(TEST_WORKERS) --dist loadfile -m "not serial" $(PYTEST_ARGS)
+	$(WITH_ENV) python -m pytest -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder -m "not serial" $(PYTEST_ARGS)
 	$(WITH_ENV) python -m pytest -m serial $(PYTEST_ARGS) || [ $$? -eq 5 ]
 
 constraints:

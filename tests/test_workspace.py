@@ -192,3 +192,16 @@ def test_tests_hold_their_ros_domain_through_domain_coordinator() -> None:
             assert (child.domain_id, child.shared) == (domain, False)
     assert not held(domain)
     assert "ROS_DOMAIN_ID" not in domains.self_choosing_env()
+
+
+def test_the_longest_first_order_names_test_files_that_exist() -> None:
+    """tests/conftest.py's LONGEST_FIRST (the order make test starts files in): a renamed file would
+    silently fall back to the end of the run."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("tests_conftest", REPO_ROOT / "tests" / "conftest.py")
+    conftest = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(conftest)
+    longest = conftest.LONGEST_FIRST
+    missing = [path for path in longest if not (REPO_ROOT / path).is_file()]
+    assert not missing and len(set(longest)) == len(longest), missing
