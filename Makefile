@@ -63,10 +63,14 @@ lint: setup
 # TEST_WORKERS=0 runs the suite serially. Tests marked `serial` compare timings against a run of their
 # own (tests/test_isolation.py: two ros-train runs at once against one alone), so they run after the
 # others, on a machine no other test loads; pytest's exit code 5 (PYTEST_ARGS selected none) is fine.
+# SERIAL_FILES: the files that hold `serial` tests (tests/test_workspace.py checks that no other file
+# has one): without PYTEST_ARGS the serial phase collects only them, not the whole suite again (~7 s
+# of imports and assert rewriting for one test).
 TEST_WORKERS ?= 3
+SERIAL_FILES := tests/test_isolation.py
 test: lint
 	$(WITH_ENV) python -m pytest -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder -m "not serial" $(PYTEST_ARGS)
-	$(WITH_ENV) python -m pytest -m serial $(PYTEST_ARGS) || [ $$? -eq 5 ]
+	$(WITH_ENV) python -m pytest -m serial $(if $(PYTEST_ARGS),$(PYTEST_ARGS),$(SERIAL_FILES)) || [ $$? -eq 5 ]
 
 constraints:
 	(echo "# Exact versions of every dependency, from 'pip freeze' of a working .venv (Python 3.11, CPU)."; \
