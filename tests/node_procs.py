@@ -33,6 +33,30 @@ def reliable(depth: int, latched: bool = False) -> QoSProfile:
 stamp_ns = stamp_to_ns  # builtin_interfaces/Time as integer nanoseconds (dacsac_ros.stamps)
 
 
+def ros_args(params: dict[str, Any]) -> list[str]:
+    """``--ros-args -p k:=v ...``: a node's parameters on its command line (booleans as true/false)."""
+    return ["--ros-args", *(a for k, v in params.items()
+                            for a in ("-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"))]
+
+
+def constructor_refusal(node_class: type, domain_id: int, params: dict[str, Any]) -> str:
+    """The text of the exception ``node_class``'s constructor raises when it is built in this process
+    (a context of its own on ``domain_id``) with ``params`` on its command line: one of those that
+    dacsac_ros.spin.run_node reports as "invalid parameter: <text>" with exit code 2. A node process
+    per bad parameter cost a process start (~2.5 s of CPU with torch) for the same check."""
+    from rclpy.exceptions import ParameterException
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    try:
+        node_class(context=context, cli_args=ros_args(params))
+    except (ValueError, TypeError, ParameterException) as exc:  # run_node's exit code 2
+        return str(exc)
+    finally:
+        rclpy.shutdown(context=context)
+    raise AssertionError(f"{node_class.__name__} accepted {params}")
+
+
 class NodeProcess:
     """A node process started as `<command> --ros-args --params-file <yaml> -r __ns:=<ns> -p k:=v ...`."""
 

@@ -27,7 +27,7 @@ from dacsac_drone.vehicle_dynamics import DynamicsConfig
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
-from node_procs import NodeProcess, Participant, node_command, reliable
+from node_procs import NodeProcess, Participant, constructor_refusal, node_command, reliable, ros_args
 from pymavlink import mavutil
 from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
@@ -346,18 +346,35 @@ def test_link_loss_holds_and_stays_held_when_the_link_returns(flight: Any) -> No
     assert op.diag()["state"] == "hold"
 
 
-@pytest.mark.parametrize(("params", "needle"), [
+BAD_PARAMETERS = [
     ({"setpoint_rate": 5.0}, "setpoint_rate"),
     ({"fence_x_min": 40.0}, "geofence x"),
     ({"mavlink_url": "udp://127.0.0.1:14540"}, "mavlink_url"),
-])
-def test_bad_parameters_exit_2(ros_env: dict[str, str], params: dict[str, Any], needle: str) -> None:
+]
+
+
+def test_bad_parameters_exit_2(ros_env: dict[str, str]) -> None:
+    """The process: an invalid parameter is a fatal log line naming it and exit code 2 (dacsac_ros.spin
+    run_node). Every case is checked in this process below."""
+    params, needle = BAD_PARAMETERS[0]
     params = {"mavlink_url": f"udpin:127.0.0.1:{free_udp_port()}", **params}
-    args = [*node_command("dacsac_drone", "mavlink_bridge"), "--ros-args"]
-    args += [a for k, v in params.items() for a in ("-p", f"{k}:={v}")]
+    args = [*node_command("dacsac_drone", "mavlink_bridge"), *ros_args(params)]
     out = subprocess.run(args, env=ros_env, capture_output=True, text=True, timeout=60)
     assert out.returncode == 2, out.stdout + out.stderr
-    assert needle in out.stdout + out.stderr
+    assert needle in out.stdout + out.stderr and "invalid parameter" in out.stdout + out.stderr
+
+
+@pytest.mark.parametrize(("params", "needle"), BAD_PARAMETERS)
+def test_bad_parameters_are_refused_by_the_constructor(ros_env: dict[str, str], params: dict[str, Any],
+                                                       needle: str) -> None:
+    """Each case on the same command line, given to a MavlinkBridge built in this process: its
+    constructor raises what run_node reports as "invalid parameter: <the text>" with exit code 2 (the
+    process test above), naming the parameter, before it opens a link."""
+    from dacsac_drone.mavlink_bridge import MavlinkBridge
+
+    params = {"mavlink_url": f"udpin:127.0.0.1:{free_udp_port()}", **params}
+    text = constructor_refusal(MavlinkBridge, int(ros_env["ROS_DOMAIN_ID"]), params)
+    assert needle in text, text
 
 
 def test_shipped_yaml_lists_every_parameter_with_its_default() -> None:

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-import rclpy  # a missing rclpy or torch fails these tests instead of skipping them
+import rclpy  # noqa: F401  (a missing rclpy or torch fails these tests instead of skipping them)
 import torch
 from dacsac_interfaces.msg import PolicyWeights, StepInfo
 from dacsac_policy.networks import ActorConfig, EncoderConfig
@@ -26,7 +26,16 @@ from dacsac_policy.policy import Policy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from node_procs import NS, NodeProcess, Participant, node_command, reliable, stamp_ns
+from node_procs import (
+    NS,
+    NodeProcess,
+    Participant,
+    constructor_refusal,
+    node_command,
+    reliable,
+    ros_args,
+    stamp_ns,
+)
 from sensor_msgs.msg import Image
 from std_msgs.msg import Bool
 
@@ -452,15 +461,11 @@ BAD_PARAMETERS = [
 ]
 
 
-def _ros_args(params: dict[str, Any]) -> list[str]:
-    return ["--ros-args"] + [a for k, v in params.items() for a in ("-p", f"{k}:={v}")]
-
-
 def test_bad_parameters_fail_clearly(ros_env: dict[str, str]) -> None:
     """The process: an invalid parameter is a fatal log line naming it and exit code 2 (dacsac_ros.spin
     run_node). Every case is checked in this process below."""
     params, needle = BAD_PARAMETERS[0]
-    out = subprocess.run([*_command(), *_ros_args(params)], env=ros_env, capture_output=True, text=True,
+    out = subprocess.run([*_command(), *ros_args(params)], env=ros_env, capture_output=True, text=True,
                          timeout=60)
     assert out.returncode == 2, out.stdout + out.stderr
     assert needle in out.stdout + out.stderr and "invalid parameter" in out.stdout + out.stderr
@@ -469,22 +474,17 @@ def test_bad_parameters_fail_clearly(ros_env: dict[str, str]) -> None:
 @pytest.mark.parametrize(("params", "needle"), BAD_PARAMETERS)
 def test_bad_parameters_are_refused_by_the_constructor(ros_env: dict[str, str], params: dict[str, Any],
                                                        needle: str) -> None:
-    """Each case on the same command-line arguments, given to a PolicyNode built in this process: its
-    constructor raises what run_node reports as "invalid parameter: <the text>" with exit code 2 (the
-    process test above), naming the parameter (a process start per case cost ~2.5 s of CPU)."""
+    """Each case on the same command line, given to a PolicyNode built in this process: its constructor
+    raises what run_node reports as "invalid parameter: <the text>" with exit code 2 (the process test
+    above), naming the parameter."""
     from dacsac_policy.policy_node import PolicyNode
-    from rclpy.exceptions import ParameterException
 
     threads = torch.get_num_threads()  # the constructor sets torch_threads for the node's process
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=int(ros_env["ROS_DOMAIN_ID"]))
     try:
-        with pytest.raises((ValueError, TypeError, ParameterException)) as refused:  # run_node's exit 2
-            PolicyNode(context=context, cli_args=_ros_args(params))
+        text = constructor_refusal(PolicyNode, int(ros_env["ROS_DOMAIN_ID"]), params)
     finally:
-        rclpy.shutdown(context=context)
         torch.set_num_threads(threads)
-    assert needle in str(refused.value), refused.value
+    assert needle in text, text
 
 
 def _camera_info(width: int, height: int, hfov_deg: float, key: int) -> Any:

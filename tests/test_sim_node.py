@@ -22,7 +22,16 @@ from dacsac_interfaces.msg import StepInfo
 from dacsac_interfaces.srv import Reset
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from node_procs import NS, NodeProcess, Participant, node_command, reliable, stamp_ns
+from node_procs import (
+    NS,
+    NodeProcess,
+    Participant,
+    constructor_refusal,
+    node_command,
+    reliable,
+    ros_args,
+    stamp_ns,
+)
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import QoSProfile
@@ -312,16 +321,33 @@ def test_hostile_resets_all_get_a_reply_and_the_node_lives_on(ros, tmp_path: Pat
     assert unread not in sim.output(), "a file outside world_dirs was read"
 
 
-@pytest.mark.parametrize(("params", "needle"), [
+BAD_PARAMETERS = [
     ({"mode": "fast"}, "mode must be one of"),
     ({"world": "atlantis"}, "atlantis"),
     ({"image_width": 2}, "image_width"),
-])
-def test_bad_parameters_fail_clearly(ros_env: dict[str, str], params: dict[str, Any], needle: str) -> None:
-    args = [*_command(), "--ros-args"] + [a for k, v in params.items() for a in ("-p", f"{k}:={v}")]
-    out = subprocess.run(args, env=ros_env, capture_output=True, text=True, timeout=60)
+]
+
+
+def test_bad_parameters_fail_clearly(ros_env: dict[str, str]) -> None:
+    """The process: an invalid parameter is a fatal log line naming it and exit code 2 (dacsac_ros.spin
+    run_node). Every case is checked in this process below."""
+    params, needle = BAD_PARAMETERS[0]
+    out = subprocess.run([*_command(), *ros_args(params)], env=ros_env, capture_output=True, text=True,
+                         timeout=60)
     assert out.returncode == 2, out.stdout + out.stderr
-    assert needle in out.stdout + out.stderr
+    assert needle in out.stdout + out.stderr and "invalid parameter" in out.stdout + out.stderr
+
+
+@pytest.mark.parametrize(("params", "needle"), BAD_PARAMETERS)
+def test_bad_parameters_are_refused_by_the_constructor(ros_env: dict[str, str], params: dict[str, Any],
+                                                       needle: str) -> None:
+    """Each case on the same command line, given to a SimNode built in this process: its constructor
+    raises what run_node reports as "invalid parameter: <the text>" with exit code 2 (the process test
+    above), naming the parameter."""
+    from uav_sim.sim_node import SimNode
+
+    text = constructor_refusal(SimNode, int(ros_env["ROS_DOMAIN_ID"]), params)
+    assert needle in text, text
 
 
 def test_ros_io_odometry_twist_is_in_the_body_frame_and_camera_info_matches_the_caster() -> None:

@@ -19,7 +19,7 @@ import pytest
 import rclpy
 import rclpy.task
 import yaml
-from node_procs import REPO_ROOT, NodeProcess, Participant, node_command
+from node_procs import REPO_ROOT, NodeProcess, Participant, constructor_refusal, node_command, ros_args
 
 # --------------------------------------------------------------------------- the node, as processes
 
@@ -497,17 +497,11 @@ BAD_PARAMETERS = [
 ]
 
 
-def _ros_args(params: dict) -> list[str]:
-    """``--ros-args -p k:=v ...`` as the command line of a trainer_node gives them."""
-    return ["--ros-args", *(a for k, v in params.items()
-                            for a in ("-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"))]
-
-
 def test_bad_parameters_fail_clearly(ros_env: dict[str, str], tmp_path: Path) -> None:
     """The process: an invalid parameter is a fatal log line naming it and exit code 2 (dacsac_ros.spin
     run_node), before anything is written. Every case is checked in this process below."""
     params, needle = BAD_PARAMETERS[0]
-    args = [*node_command("dacsac_trainer", "trainer_node"), *_ros_args(_trainer_args(tmp_path, **params))]
+    args = [*node_command("dacsac_trainer", "trainer_node"), *ros_args(_trainer_args(tmp_path, **params))]
     out = subprocess.run(args, env=ros_env, capture_output=True, text=True, timeout=120)
     assert out.returncode == 2, out.stdout + out.stderr
     assert needle in out.stdout + out.stderr and "invalid parameter" in out.stdout + out.stderr
@@ -517,21 +511,13 @@ def test_bad_parameters_fail_clearly(ros_env: dict[str, str], tmp_path: Path) ->
 @pytest.mark.parametrize(("params", "needle"), BAD_PARAMETERS)
 def test_bad_parameters_are_refused_by_the_constructor(ros_env: dict[str, str], tmp_path: Path,
                                                        params: dict, needle: str) -> None:
-    """Each case on the same command-line arguments, given to a TrainerNode built in this process: its
-    constructor raises what run_node reports as "invalid parameter: <the text>" with exit code 2 (the
-    process test above), naming the parameter, before it writes anything (a process start per case
-    cost ~2.5 s of CPU for the same check)."""
+    """Each case on the same command line, given to a TrainerNode built in this process: its constructor
+    raises what run_node reports as "invalid parameter: <the text>" with exit code 2 (the process test
+    above), naming the parameter, before it writes anything."""
     from dacsac_trainer.trainer_node import TrainerNode
-    from rclpy.exceptions import ParameterException
 
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=int(ros_env["ROS_DOMAIN_ID"]))
-    try:
-        with pytest.raises((ValueError, TypeError, ParameterException)) as refused:  # run_node's exit 2
-            TrainerNode(context=context, cli_args=_ros_args(_trainer_args(tmp_path, **params)))
-    finally:
-        rclpy.shutdown(context=context)
-    assert needle in str(refused.value), refused.value
+    text = constructor_refusal(TrainerNode, int(ros_env["ROS_DOMAIN_ID"]), _trainer_args(tmp_path, **params))
+    assert needle in text, text
     assert not (tmp_path / "out").exists()  # refused before it wrote anything
 
 
