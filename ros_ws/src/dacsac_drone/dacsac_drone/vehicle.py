@@ -322,10 +322,12 @@ def main(argv: list[str] | None = None) -> int:
         start_mode=args.mode,
         px4=Px4Config(offboard_loss_action=args.offboard_loss_action),
     )
-    vehicle = SimulatedVehicle(config)
-    print(f"simulated {args.autopilot} vehicle on {args.url}: mode {vehicle.mode}, armed {vehicle.armed}")
+    vehicle = None
     last = None
-    try:
+    try:  # Ctrl-C may come as soon as the vehicle speaks: its thread sends before the constructor returns
+        vehicle = SimulatedVehicle(config)
+        print(f"simulated {args.autopilot} vehicle on {args.url}: mode {vehicle.mode}, armed {vehicle.armed}",
+              flush=True)
         while True:
             time.sleep(0.5)
             with vehicle.lock:
@@ -340,7 +342,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        vehicle.close()
+        if vehicle is not None:
+            vehicle.close()
     return 0
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import select
 import signal
 import statistics
 import subprocess
@@ -298,6 +299,7 @@ def test_sim_vehicle_command_speaks_and_stops_on_ctrl_c() -> None:
         stderr=subprocess.STDOUT,
         text=True,
     )
+    banner = ""
     try:
         hb = peer.heartbeat()
         assert (
@@ -306,12 +308,15 @@ def test_sim_vehicle_command_speaks_and_stops_on_ctrl_c() -> None:
         )
         peer.wait(lambda: peer.of("LOCAL_POSITION_NED"), 5, "a position")
         assert peer.of("LOCAL_POSITION_NED")[-1].z == pytest.approx(-2.0)
+        # the vehicle speaks MAVLink from its thread before main() prints its line: Ctrl-C after the line
+        if select.select([proc.stdout], [], [], 10)[0]:
+            banner = proc.stdout.readline()
     finally:
         proc.send_signal(signal.SIGINT)
         out, _ = proc.communicate(timeout=10)
         peer.close()
-    assert proc.returncode == 0, out
-    assert "simulated ardupilot vehicle" in out
+    assert proc.returncode == 0, banner + out
+    assert "simulated ardupilot vehicle" in banner, banner + out
 
 
 def test_a_non_finite_setpoint_is_dropped_and_the_vehicle_goes_on(fly: Any) -> None:
