@@ -46,25 +46,35 @@ class _NoRos(importlib.abc.MetaPathFinder):
         return None
 sys.meta_path.insert(0, _NoRos())
 failed = {}
-for name in json.loads(sys.argv[1]):
-    try:
-        importlib.import_module(name)
-    except Exception as exc:
-        failed[name] = repr(exc)
+for package, names in json.loads(sys.argv[1]).items():
+    failed[package] = {}
+    for name in names:
+        try:
+            importlib.import_module(name)
+        except Exception as exc:
+            failed[package][name] = repr(exc)
 print(json.dumps(failed))
 """
 
 
-@pytest.mark.parametrize("package", PYTHON_PACKAGES)
-def test_core_modules_import_without_rclpy(package: str) -> None:
-    core = [m for m in _modules(package) if not _is_ros_module(m)]
-    assert core, f"{package} has no core modules"
+@pytest.fixture(scope="module")
+def core_imports() -> tuple[dict[str, list[str]], dict[str, dict[str, str]]]:
+    """The core modules of each package, and {package: {module: the error of its import}} from one
+    process that blocks every ROS import (none can be in it, whichever package's modules come first):
+    one process for all the packages, not one each, as most of their cores import torch (~2 s of CPU)."""
+    core = {package: [m for m in _modules(package) if not _is_ros_module(m)] for package in PYTHON_PACKAGES}
     out = subprocess.run(
         [sys.executable, "-c", BLOCK_ROS, json.dumps(core)], capture_output=True, text=True, timeout=120
     )
     assert out.returncode == 0, out.stderr
-    failed = json.loads(out.stdout.strip().splitlines()[-1])
-    assert failed == {}, f"core modules need ROS or fail to import: {failed}"
+    return core, json.loads(out.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("package", PYTHON_PACKAGES)
+def test_core_modules_import_without_rclpy(package: str, core_imports) -> None:
+    core, failed = core_imports
+    assert core[package], f"{package} has no core modules"
+    assert failed[package] == {}, f"core modules need ROS or fail to import: {failed[package]}"
 
 
 @pytest.mark.parametrize("package", PYTHON_PACKAGES + ROS_PACKAGES)
