@@ -32,6 +32,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -164,10 +165,11 @@ def run(args: argparse.Namespace, domain: StackDomain) -> dict[str, Any]:
             depth_pub.publish(image)
         count += 1
 
-    def stream(seconds: float, **what: bool) -> None:
+    def stream(seconds: float, until: Callable[[], bool] | None = None, **what: bool) -> None:
+        """Publish at the camera rate for ``seconds``, or until ``until()`` holds."""
         t_next = time.monotonic()
         end = t_next + seconds
-        while time.monotonic() < end:
+        while time.monotonic() < end and not (until is not None and until()):
             publish(**what)
             t_next += period
             while time.monotonic() < t_next:
@@ -208,8 +210,12 @@ def run(args: argparse.Namespace, domain: StackDomain) -> dict[str, Any]:
             stream(1.0)
             stop = time.monotonic()
             n = len(answers)
-            stream(1.5, **what)
-            zero = next((r for r, _, v, w in answers[n:] if r > stop and v == 0.0 and w == 0.0), None)
+
+            def first_zero(n: int = n, stop: float = stop) -> float | None:
+                return next((r for r, _, v, w in answers[n:] if r > stop and v == 0.0 and w == 0.0), None)
+
+            stream(1.5, until=lambda: first_zero() is not None, **what)  # at most 1.5 s without the stream
+            zero = first_zero()
             report[f"zero_after_{name}_stop_s"] = round(zero - stop, 3) if zero is not None else None
     finally:
         executor.shutdown()
