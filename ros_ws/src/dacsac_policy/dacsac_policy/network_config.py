@@ -1,7 +1,7 @@
 """The shapes of the DAC-SAC networks (dacsac_policy.networks): the depth encoder's and the actor's,
 plain dataclasses without torch, so that a learner config (dacsac_trainer.config) reads, checks and
-writes them in a process that builds no network (``dacsac ros-train`` starting its nodes: torch alone is
-~2 s of CPU a process). ``dacsac_policy.networks`` exports both as well."""
+writes them in a process that builds no network (``dacsac ros-train`` starting its nodes: importing
+torch costs seconds of CPU a process). ``dacsac_policy.networks`` exports both as well."""
 
 from __future__ import annotations
 

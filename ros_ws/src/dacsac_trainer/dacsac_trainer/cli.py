@@ -2,8 +2,8 @@
 
 Each subcommand lives in its own module exposing ``add_arguments(parser)`` and
 ``main(args) -> int``. ``main`` imports only the module of the command it runs (its real ``--help``
-included); the others are listed by name and help line. Most modules import torch, about 2 s of CPU
-a process, which ``dacsac ros-train``, ``collect``, ``record`` and ``bench drone`` themselves do not
+included); the others are listed by name and help line. Most modules import torch (seconds of CPU a
+process), which ``dacsac ros-train``, ``collect``, ``record`` and ``bench drone`` themselves do not
 need (their nodes are processes of their own). ``build_parser()`` with no selection imports them all.
 """
 
