@@ -26,7 +26,16 @@ from dacsac_policy.policy import Policy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from node_procs import NS, NodeProcess, Participant, node_command, reliable, stamp_ns
+from node_procs import (
+    NS,
+    NodeProcess,
+    Participant,
+    constructor_refusal,
+    node_command,
+    reliable,
+    ros_args,
+    stamp_ns,
+)
 from sensor_msgs.msg import Image
 from std_msgs.msg import Bool
 
@@ -446,15 +455,36 @@ def test_mode_validation() -> None:
     assert validate_parameters({"mode": "realtime"}) is None
 
 
-@pytest.mark.parametrize(("params", "needle"), [
+BAD_PARAMETERS = [
     ({"checkpoint": "/nonexistent/actor.pt"}, "does not exist"),
-    ({"max_speed": -1.0}, "max_speed"),
-])
-def test_bad_parameters_fail_clearly(ros_env: dict[str, str], params: dict[str, Any], needle: str) -> None:
-    args = [*_command(), "--ros-args"] + [a for k, v in params.items() for a in ("-p", f"{k}:={v}")]
-    out = subprocess.run(args, env=ros_env, capture_output=True, text=True, timeout=60)
+    ({"max_speed": -1.0}, "max_speed"),  # outside its descriptor's range
+]
+
+
+def test_bad_parameters_fail_clearly(ros_env: dict[str, str]) -> None:
+    """The process: an invalid parameter is a fatal log line naming it and exit code 2 (dacsac_ros.spin
+    run_node). Every case is checked in this process below."""
+    params, needle = BAD_PARAMETERS[0]
+    out = subprocess.run([*_command(), *ros_args(params)], env=ros_env, capture_output=True, text=True,
+                         timeout=60)
     assert out.returncode == 2, out.stdout + out.stderr
-    assert needle in out.stdout + out.stderr
+    assert needle in out.stdout + out.stderr and "invalid parameter" in out.stdout + out.stderr
+
+
+@pytest.mark.parametrize(("params", "needle"), BAD_PARAMETERS)
+def test_bad_parameters_are_refused_by_the_constructor(ros_env: dict[str, str], params: dict[str, Any],
+                                                       needle: str) -> None:
+    """Each case on the same command line, given to a PolicyNode built in this process: its constructor
+    raises what run_node reports as "invalid parameter: <the text>" with exit code 2 (the process test
+    above), naming the parameter."""
+    from dacsac_policy.policy_node import PolicyNode
+
+    threads = torch.get_num_threads()  # the constructor sets torch_threads for the node's process
+    try:
+        text = constructor_refusal(PolicyNode, int(ros_env["ROS_DOMAIN_ID"]), params)
+    finally:
+        torch.set_num_threads(threads)
+    assert needle in text, text
 
 
 def _camera_info(width: int, height: int, hfov_deg: float, key: int) -> Any:

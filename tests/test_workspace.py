@@ -46,25 +46,35 @@ class _NoRos(importlib.abc.MetaPathFinder):
         return None
 sys.meta_path.insert(0, _NoRos())
 failed = {}
-for name in json.loads(sys.argv[1]):
-    try:
-        importlib.import_module(name)
-    except Exception as exc:
-        failed[name] = repr(exc)
+for package, names in json.loads(sys.argv[1]).items():
+    failed[package] = {}
+    for name in names:
+        try:
+            importlib.import_module(name)
+        except Exception as exc:
+            failed[package][name] = repr(exc)
 print(json.dumps(failed))
 """
 
 
-@pytest.mark.parametrize("package", PYTHON_PACKAGES)
-def test_core_modules_import_without_rclpy(package: str) -> None:
-    core = [m for m in _modules(package) if not _is_ros_module(m)]
-    assert core, f"{package} has no core modules"
+@pytest.fixture(scope="module")
+def core_imports() -> tuple[dict[str, list[str]], dict[str, dict[str, str]]]:
+    """The core modules of each package, and {package: {module: the error of its import}} from one
+    process that blocks every ROS import (none can be in it, whichever package's modules come first):
+    one process for all the packages, not one each, as most of their cores import torch (~2 s of CPU)."""
+    core = {package: [m for m in _modules(package) if not _is_ros_module(m)] for package in PYTHON_PACKAGES}
     out = subprocess.run(
         [sys.executable, "-c", BLOCK_ROS, json.dumps(core)], capture_output=True, text=True, timeout=120
     )
     assert out.returncode == 0, out.stderr
-    failed = json.loads(out.stdout.strip().splitlines()[-1])
-    assert failed == {}, f"core modules need ROS or fail to import: {failed}"
+    return core, json.loads(out.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("package", PYTHON_PACKAGES)
+def test_core_modules_import_without_rclpy(package: str, core_imports) -> None:
+    core, failed = core_imports
+    assert core[package], f"{package} has no core modules"
+    assert failed[package] == {}, f"core modules need ROS or fail to import: {failed[package]}"
 
 
 @pytest.mark.parametrize("package", PYTHON_PACKAGES + ROS_PACKAGES)
@@ -142,20 +152,29 @@ def test_colcon_build_from_clean(tmp_path: Path) -> None:
 def test_dacsac_command_and_subcommand_help(capsys: pytest.CaptureFixture[str]) -> None:
     """The installed console script runs (top-level and one subcommand's help, as processes); every
     subcommand and bench sub-subcommand has a real --help, checked in this process through the same
-    parser (a process per subcommand cost ~1.7 s of imports each)."""
+    parser (a process per subcommand cost ~1.7 s of imports each), the same whether the parser holds
+    every command or, as `dacsac` builds it, only the one its command line names."""
     exe = shutil.which("dacsac")
     assert exe, "the dacsac command is not on PATH (make setup installs it into .venv/bin)"
     for argv in ([exe, "--help"], [exe, "bench", "ros", "--help"]):
         result = subprocess.run(argv, capture_output=True, text=True, timeout=60)
         assert result.returncode == 0 and "usage:" in result.stdout, (argv, result.stderr)
-    from dacsac_trainer.cli import BENCH_COMMANDS, COMMANDS, build_parser
+    from dacsac_trainer.cli import BENCH_COMMANDS, COMMANDS, build_parser, named_command
 
     names = [[name] for name, _, _ in COMMANDS] + [["bench", name] for name, _, _ in BENCH_COMMANDS]
     for argv in names:
-        with pytest.raises(SystemExit) as exit_info:
-            build_parser().parse_args([*argv, "--help"])
-        out = capsys.readouterr().out
-        assert exit_info.value.code == 0 and out.startswith("usage: dacsac " + " ".join(argv)), (argv, out)
+        helps = []
+        # the full parser, and the one `dacsac` builds for this command line (only its module imported)
+        for parser in (build_parser(), build_parser(only=named_command([*argv, "--help"]))):
+            with pytest.raises(SystemExit) as exit_info:
+                parser.parse_args([*argv, "--help"])
+            helps.append(capsys.readouterr().out)
+            assert exit_info.value.code == 0 and helps[-1].startswith("usage: dacsac " + " ".join(argv)), (
+                argv, helps[-1])
+        assert helps[0] == helps[1], argv
+    assert named_command(["ros-train", "--episodes", "3", "--out", "x"]) == ("ros-train",)
+    assert named_command(["bench", "drone", "--rate", "10"]) == ("bench", "drone")
+    assert named_command(["bench", "--help"]) == ("bench",) and named_command(["--help"]) == ()
 
 
 def test_env_sh_keeps_discovery_on_localhost() -> None:
@@ -183,3 +202,28 @@ def test_tests_hold_their_ros_domain_through_domain_coordinator() -> None:
             assert (child.domain_id, child.shared) == (domain, False)
     assert not held(domain)
     assert "ROS_DOMAIN_ID" not in domains.self_choosing_env()
+
+
+def test_the_longest_first_order_names_test_files_that_exist() -> None:
+    """tests/conftest.py's LONGEST_FIRST (the order make test starts files in): a renamed file would
+    silently fall back to the end of the run."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("tests_conftest", REPO_ROOT / "tests" / "conftest.py")
+    conftest = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(conftest)
+    longest = conftest.LONGEST_FIRST
+    missing = [path for path in longest if not (REPO_ROOT / path).is_file()]
+    assert not missing and len(set(longest)) == len(longest), missing
+
+
+def test_every_serial_test_is_in_a_file_the_serial_phase_collects() -> None:
+    """make test's serial phase collects only the Makefile's SERIAL_FILES: a `serial` test in any other
+    file would never run there (and the parallel phase leaves it out)."""
+    import re
+
+    makefile = (REPO_ROOT / "Makefile").read_text()
+    listed = set(re.search(r"^SERIAL_FILES := (.*)$", makefile, re.MULTILINE).group(1).split())
+    files = [*(REPO_ROOT / "tests").glob("test_*.py"), *(REPO_ROOT / "ros_ws/src").glob("*/test/test_*.py")]
+    marked = {str(p.relative_to(REPO_ROOT)) for p in files if re.search(r"mark\.serial\b", p.read_text())}
+    assert marked and marked <= listed, (marked, listed)
