@@ -49,11 +49,13 @@ from uav_sim.world import World, load_world
 from dacsac_drone.chain import BRIDGE_OVERRIDES, DEFAULT_CHECKPOINT, Chain, ChainConfig
 from dacsac_drone.modes import ARDUPILOT, PX4
 from dacsac_drone.pilot import PilotError, ScriptedPilot
+from dacsac_drone.sim_world import uav_sim_airframe
 
 OUTCOMES = ("arrived", "collision", "max_steps", "height_overrun", "aborted")
 EVAL_TIME_LIMIT_S = 400 * 0.25  # dacsac eval's max_steps x control_period
 MAX_REENGAGE = 3
 DRONE_DEPTH_TIMEOUT_S = 0.3  # drone.yaml's policy_node depth_timeout
+AIRFRAME = uav_sim_airframe()  # vehicle_node's default airframe
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -74,6 +76,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-yaw-rate-deg", type=float, default=None,
                         help="policy_node max_yaw_rate and the bridge's, deg/s (default: drone.yaml's 45; "
                              "the actor was trained up to 60)")
+    parser.add_argument("--velocity-lag", type=float, default=None,
+                        help="the simulated vehicle's velocity-loop lag, s (default: uav_sim's drone, "
+                             f"{AIRFRAME.time_constant_s:g} s, the one dacsac eval flies)")
+    parser.add_argument("--yaw-rate-lag", type=float, default=None,
+                        help="its yaw-rate-loop lag, s (default: uav_sim's drone, "
+                             f"{AIRFRAME.yaw_time_constant_s:g} s)")
     parser.add_argument("--time-limit", type=float, default=EVAL_TIME_LIMIT_S,
                         help=f"s of flight before a round is a timeout (default {EVAL_TIME_LIMIT_S:g})")
     parser.add_argument("--out", type=Path, default=Path("runs/fly-mavlink"), help="logs and results.json")
@@ -210,8 +218,11 @@ def run(args: argparse.Namespace, env: dict[str, str], domain_id: int) -> dict[s
         policy["max_speed"] = bridge["max_horizontal_speed"] = args.max_speed
     if args.max_yaw_rate_deg is not None:
         policy["max_yaw_rate"] = bridge["max_yaw_rate"] = math.radians(args.max_yaw_rate_deg)
+    lags = {"velocity_lag": AIRFRAME.time_constant_s if args.velocity_lag is None else args.velocity_lag,
+            "yaw_rate_lag": AIRFRAME.yaw_time_constant_s if args.yaw_rate_lag is None else args.yaw_rate_lag}
     cfg = ChainConfig(args.autopilot, args.world, args.checkpoint, args.seed, args.heading_deg,
-                      args.camera_rate, log_dir=args.out / "logs", policy=policy, bridge=bridge)
+                      args.camera_rate, log_dir=args.out / "logs", vehicle=dict(lags), policy=policy,
+                      bridge=bridge)
     chain = Chain(cfg, env, domain_id, echo=sys.stderr if args.verbose else None)
     pilot = None
     rounds: list[dict[str, Any]] = []
@@ -236,6 +247,7 @@ def run(args: argparse.Namespace, env: dict[str, str], domain_id: int) -> dict[s
             "seed": args.seed, "camera_rate_hz": args.camera_rate, "heading_deg": args.heading_deg,
             "max_speed": args.max_speed, "max_yaw_rate_deg": args.max_yaw_rate_deg,
             "time_limit_s": args.time_limit,
+            "velocity_lag_s": lags["velocity_lag"], "yaw_rate_lag_s": lags["yaw_rate_lag"],
             "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             "machine": f"{platform.node()} {platform.machine()} {os.cpu_count()} CPUs, {platform.platform()}",
             "summary": summarize(rounds), "rounds": rounds}

@@ -1,5 +1,6 @@
 """The simulated vehicle in a uav_sim world, ROS-free: where the world lies in the autopilot's local
-frame, how a flight ends there (as CorridorEnv decides), and what a RealSense-style driver publishes.
+frame, how a flight ends there (as CorridorEnv decides), how fast its velocity and yaw loops answer
+(as uav_sim's drone does), and what a RealSense-style driver publishes.
 
 Frames and units:
   world   uav_sim's corridor frame: x along the corridor, y to its left, z up, metres; yaw in rad,
@@ -9,6 +10,14 @@ The autopilot's local origin ("home") is the world point (home_x, home_y) on the
 the world's +x axis points at compass heading `heading` (rad, clockwise from North). A real vehicle
 is never aligned with its corridor; the mission layer (dacsac_drone.mission) finds the corridor from
 the vehicle's pose at enable instead of knowing this placement.
+
+Airframe: the vehicle tracks its velocity setpoint in local NED (dacsac_drone.vehicle_dynamics), as an
+autopilot's velocity loop does, where uav_sim moves its drone along its heading; in a turn the
+vehicle's velocity trails its heading by about atan(yaw rate x lag). With the vehicle's former 0.25 s
+velocity / 0.15 s yaw-rate lags (uav_sim: 0.15 s / 0.08 s) that carried it about 0.3 m further
+toward what it turned away from than uav_sim's drone in a full-rate turn, and the 4 Hz chain lost
+Env3 rounds at the x = 17 m wall that dacsac eval flies (docs/real_drone.md, "The 4 Hz gap"):
+uav_sim_airframe() gives the vehicle uav_sim's lags, so fly-mavlink and dacsac eval fly one drone.
 
 Depth images: uav_sim's cameras give metric z-depth (m, float32) with no-return pixels at max_range;
 the driver form is 16UC1 millimetres (REP 118: 0 = no data). No-return pixels are sent as max_range in
@@ -24,11 +33,12 @@ import numpy as np
 from numpy.typing import NDArray
 from uav_sim.batch import CorridorBatch
 from uav_sim.config import EnvConfig
+from uav_sim.dynamics import DynamicsConfig as UavDynamics
 from uav_sim.geometry import clearance
 from uav_sim.task import Outcome, classify_one
 from uav_sim.world import World
 
-from dacsac_drone.vehicle_dynamics import Vector3
+from dacsac_drone.vehicle_dynamics import DynamicsConfig, Vector3
 
 
 @dataclass(frozen=True)
@@ -58,6 +68,14 @@ class WorldPlacement:
 
 def _wrap(a: float) -> float:
     return math.atan2(math.sin(a), math.cos(a))
+
+
+def uav_sim_airframe(dynamics: UavDynamics | None = None) -> DynamicsConfig:
+    """The vehicle's motion constants for uav_sim's drone (default: EnvConfig's): its velocity loop
+    lags as uav_sim's forward speed does (speed_tau, s), its yaw-rate loop as uav_sim's yaw rate
+    (yaw_rate_tau, s); the position loop, land speed and drift stay the vehicle's own."""
+    d = dynamics or UavDynamics()
+    return DynamicsConfig(time_constant_s=d.speed_tau, yaw_time_constant_s=d.yaw_rate_tau)
 
 
 def start_pose(world: World, seed: int, config: EnvConfig | None = None) -> tuple[Vector3, float]:

@@ -13,6 +13,9 @@ What it offers is what a real drone offers:
 (realsense-ros >= 4.54 names; at the root namespace these are /camera/camera/depth/...). Rendering is
 uav_sim's analytic camera at the vehicle's pose; the world's placement in local NED is
 dacsac_drone.sim_world.WorldPlacement (home = the world start on the floor, world +x at `heading_deg`).
+Its velocity and yaw-rate loops lag as uav_sim's drone does (`velocity_lag`, `yaw_rate_lag`; default
+sim_world.uav_sim_airframe(), the drone dacsac eval flies; the vehicle's own former 0.25 / 0.15 s cost
+the 4 Hz chain Env3 rounds, docs/real_drone.md).
 
 The simulator's own instruments (not a drone's):
   pub  sim/status  std_msgs/String, JSON, status_rate Hz: round, outcome
@@ -42,6 +45,7 @@ import json
 import math
 import time
 from collections import OrderedDict, deque
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -69,12 +73,14 @@ from dacsac_drone.sim_world import (
     WorldPlacement,
     depth_to_millimetres,
     start_pose,
+    uav_sim_airframe,
 )
 from dacsac_drone.vehicle import MAV, SimulatedVehicle, VehicleConfig
 
 LAND_ACCEPTED = (MAV.MAV_CMD_NAV_LAND, MAV.MAV_RESULT_ACCEPTED)
 FRAMES_KEPT = 256  # published frames remembered for the latency match
 SETPOINTS_KEPT_S = 5.0  # received setpoints older than this are dropped from the vehicle's record
+AIRFRAME = uav_sim_airframe()  # uav_sim's drone: what dacsac eval flies
 
 PARAMETERS: ParameterTable = {
     "autopilot": (PX4, "px4 | ardupilot: whose MAVLink rules the vehicle follows", {}, True),
@@ -98,6 +104,10 @@ PARAMETERS: ParameterTable = {
                "native size (d435: 848 x 480, about 1 ms a frame on a level camera); '' = image_width, "
                "image_height, hfov_deg and max_range", {}, True),
     "camera_frame_id": ("camera_depth_optical_frame", "header.frame_id of image and camera_info", {}, True),
+    "velocity_lag": (AIRFRAME.time_constant_s, "first-order lag of the velocity loop (s); default uav_sim's "
+                     "drone (speed_tau), the one dacsac eval flies", float_range(0.01, 2.0), True),
+    "yaw_rate_lag": (AIRFRAME.yaw_time_constant_s, "first-order lag of the yaw-rate loop (s); default "
+                     "uav_sim's drone (yaw_rate_tau)", float_range(0.01, 2.0), True),
     "physics_rate": (50.0, "vehicle steps and telemetry per second", float_range(10.0, 400.0), True),
     "heartbeat_rate": (2.0, "autopilot HEARTBEATs per second", float_range(0.2, 10.0), True),
     "offboard_loss_action": ("hold", "PX4 COM_OBL_RC_ACT: hold (AUTO.LOITER) or land", {}, True),
@@ -147,6 +157,8 @@ class VehicleNode(Node):
             heartbeat_rate_hz=p["heartbeat_rate"],
             start_position_ned=pos, start_yaw=yaw, gcs_url=p["gcs_url"] or None,
             extra_urls=(p["mission_url"],) if p["mission_url"] else (),
+            dynamics=replace(AIRFRAME, time_constant_s=p["velocity_lag"],
+                             yaw_time_constant_s=p["yaw_rate_lag"]),
             px4=Px4Config(offboard_loss_action=p["offboard_loss_action"]))
         self.vehicle = SimulatedVehicle(config, on_step=self._on_step)
 
@@ -161,7 +173,8 @@ class VehicleNode(Node):
         self.create_timer(1.0 / p["camera_rate"], self._publish_depth)
         self.create_timer(1.0 / p["status_rate"], self._publish_status)
         self.get_logger().info(
-            f"{p['autopilot']} vehicle in {p['world']} (heading {p['heading_deg']:g} deg) on "
+            f"{p['autopilot']} vehicle in {p['world']} (heading {p['heading_deg']:g} deg, velocity / "
+            f"yaw-rate lag {p['velocity_lag']:g} / {p['yaw_rate_lag']:g} s) on "
             f"{p['mavlink_url']}, pilot link {p['gcs_url'] or 'none'}; depth {cam_cfg.width}x"
             f"{cam_cfg.height} {cam_cfg.hfov_deg:g} deg at {p['camera_rate']:g} Hz")
 
