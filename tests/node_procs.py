@@ -39,6 +39,17 @@ def ros_args(params: dict[str, Any]) -> list[str]:
                             for a in ("-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"))]
 
 
+def assert_process_refuses(command: list[str], params: dict[str, Any], needle: str, env: dict[str, str],
+                           timeout: float = 60) -> None:
+    """``command`` started with ``params`` on its command line exits with code 2 and a fatal log line
+    "invalid parameter: ..." that contains ``needle`` (dacsac_ros.spin.run_node's refusal)."""
+    out = subprocess.run([*command, *ros_args(params)], env=env, capture_output=True, text=True,
+                         timeout=timeout)
+    text = out.stdout + out.stderr
+    assert out.returncode == 2, text
+    assert needle in text and "invalid parameter" in text, text
+
+
 def constructor_refusal(node_class: type, domain_id: int, params: dict[str, Any]) -> str:
     """The text of the exception ``node_class``'s constructor raises when it is built in this process
     (a context of its own on ``domain_id``) with ``params`` on its command line: one of those that
@@ -64,8 +75,7 @@ class NodeProcess:
                  log: Path, namespace: str) -> None:
         args = [*command, "--ros-args", "--params-file", str(params_file)]  # shipped YAML, then -p
         args += ["-r", f"__ns:={namespace}"]  # relative names only: foreign traffic on the domain stays out
-        for k, v in params.items():
-            args += ["-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"]
+        args += ros_args(params)[1:]  # the -p k:=v pairs, without a second --ros-args
         self.log = log
         self._out = open(log, "w")  # noqa: SIM115 - closed in stop()
         self.proc = subprocess.Popen(args, env=env, stdout=self._out, stderr=subprocess.STDOUT, text=True)

@@ -13,7 +13,6 @@ import itertools
 import math
 import os
 import socket
-import subprocess
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -27,7 +26,14 @@ from dacsac_drone.vehicle_dynamics import DynamicsConfig
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
-from node_procs import NodeProcess, Participant, constructor_refusal, node_command, reliable, ros_args
+from node_procs import (
+    NodeProcess,
+    Participant,
+    assert_process_refuses,
+    constructor_refusal,
+    node_command,
+    reliable,
+)
 from pymavlink import mavutil
 from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
@@ -358,10 +364,7 @@ def test_bad_parameters_exit_2(ros_env: dict[str, str]) -> None:
     run_node). Every case is checked in this process below."""
     params, needle = BAD_PARAMETERS[0]
     params = {"mavlink_url": f"udpin:127.0.0.1:{free_udp_port()}", **params}
-    args = [*node_command("dacsac_drone", "mavlink_bridge"), *ros_args(params)]
-    out = subprocess.run(args, env=ros_env, capture_output=True, text=True, timeout=60)
-    assert out.returncode == 2, out.stdout + out.stderr
-    assert needle in out.stdout + out.stderr and "invalid parameter" in out.stdout + out.stderr
+    assert_process_refuses(node_command("dacsac_drone", "mavlink_bridge"), params, needle, ros_env)
 
 
 @pytest.mark.parametrize(("params", "needle"), BAD_PARAMETERS)

@@ -30,10 +30,10 @@ from node_procs import (
     NS,
     NodeProcess,
     Participant,
+    assert_process_refuses,
     constructor_refusal,
     node_command,
     reliable,
-    ros_args,
     stamp_ns,
 )
 from sensor_msgs.msg import Image
@@ -465,10 +465,7 @@ def test_bad_parameters_fail_clearly(ros_env: dict[str, str]) -> None:
     """The process: an invalid parameter is a fatal log line naming it and exit code 2 (dacsac_ros.spin
     run_node). Every case is checked in this process below."""
     params, needle = BAD_PARAMETERS[0]
-    out = subprocess.run([*_command(), *ros_args(params)], env=ros_env, capture_output=True, text=True,
-                         timeout=60)
-    assert out.returncode == 2, out.stdout + out.stderr
-    assert needle in out.stdout + out.stderr and "invalid parameter" in out.stdout + out.stderr
+    assert_process_refuses(_command(), params, needle, ros_env)
 
 
 @pytest.mark.parametrize(("params", "needle"), BAD_PARAMETERS)

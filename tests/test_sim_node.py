@@ -9,7 +9,6 @@ from __future__ import annotations
 import itertools
 import math
 import os
-import subprocess
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -26,10 +25,10 @@ from node_procs import (
     NS,
     NodeProcess,
     Participant,
+    assert_process_refuses,
     constructor_refusal,
     node_command,
     reliable,
-    ros_args,
     stamp_ns,
 )
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -332,10 +331,7 @@ def test_bad_parameters_fail_clearly(ros_env: dict[str, str]) -> None:
     """The process: an invalid parameter is a fatal log line naming it and exit code 2 (dacsac_ros.spin
     run_node). Every case is checked in this process below."""
     params, needle = BAD_PARAMETERS[0]
-    out = subprocess.run([*_command(), *ros_args(params)], env=ros_env, capture_output=True, text=True,
-                         timeout=60)
-    assert out.returncode == 2, out.stdout + out.stderr
-    assert needle in out.stdout + out.stderr and "invalid parameter" in out.stdout + out.stderr
+    assert_process_refuses(_command(), params, needle, ros_env)
 
 
 @pytest.mark.parametrize(("params", "needle"), BAD_PARAMETERS)

@@ -19,7 +19,14 @@ import pytest
 import rclpy
 import rclpy.task
 import yaml
-from node_procs import REPO_ROOT, NodeProcess, Participant, constructor_refusal, node_command, ros_args
+from node_procs import (
+    REPO_ROOT,
+    NodeProcess,
+    Participant,
+    assert_process_refuses,
+    constructor_refusal,
+    node_command,
+)
 
 # --------------------------------------------------------------------------- the node, as processes
 
@@ -506,10 +513,8 @@ def test_bad_parameters_fail_clearly(ros_env: dict[str, str], tmp_path: Path) ->
     """The process: an invalid parameter is a fatal log line naming it and exit code 2 (dacsac_ros.spin
     run_node), before anything is written. Every case is checked in this process below."""
     params, needle = BAD_PARAMETERS[0]
-    args = [*node_command("dacsac_trainer", "trainer_node"), *ros_args(_trainer_args(tmp_path, **params))]
-    out = subprocess.run(args, env=ros_env, capture_output=True, text=True, timeout=120)
-    assert out.returncode == 2, out.stdout + out.stderr
-    assert needle in out.stdout + out.stderr and "invalid parameter" in out.stdout + out.stderr
+    assert_process_refuses(node_command("dacsac_trainer", "trainer_node"), _trainer_args(tmp_path, **params),
+                           needle, ros_env, timeout=120)
     assert not (tmp_path / "out").exists()  # refused before it wrote anything
 
 
