@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import signal
 import threading
 import time
 from collections.abc import Callable
@@ -322,14 +323,17 @@ def main(argv: list[str] | None = None) -> int:
         start_mode=args.mode,
         px4=Px4Config(offboard_loss_action=args.offboard_loss_action),
     )
-    vehicle = None
+    # Ctrl-C sets a flag instead of raising KeyboardInterrupt wherever the main thread is: the vehicle's
+    # thread speaks MAVLink before the constructor returns (a Ctrl-C then gave a traceback and -2), and
+    # one raised between taking `vehicle.lock` and entering its block leaves it held (CPython bpo-29988)
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda _signum, _frame: stop.set())
+    vehicle = SimulatedVehicle(config)
+    print(f"simulated {args.autopilot} vehicle on {args.url}: mode {vehicle.mode}, armed {vehicle.armed}",
+          flush=True)
     last = None
-    try:  # Ctrl-C may come as soon as the vehicle speaks: its thread sends before the constructor returns
-        vehicle = SimulatedVehicle(config)
-        print(f"simulated {args.autopilot} vehicle on {args.url}: mode {vehicle.mode}, armed {vehicle.armed}",
-              flush=True)
-        while True:
-            time.sleep(0.5)
+    try:
+        while not stop.wait(0.5):
             with vehicle.lock:
                 now = (vehicle.mode, vehicle.armed, tuple(round(p, 1) for p in vehicle.state.position))
             if now != last:
@@ -339,11 +343,8 @@ def main(argv: list[str] | None = None) -> int:
                     flush=True,
                 )
                 last = now
-    except KeyboardInterrupt:
-        pass
     finally:
-        if vehicle is not None:
-            vehicle.close()
+        vehicle.close()
     return 0
 
 
