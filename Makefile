@@ -59,7 +59,8 @@ lint: setup
 # pytest-xdist: a test file per worker at a time (module fixtures start once), the longest files first
 # (tests/conftest.py, LONGEST_FIRST: --no-loadscope-reorder keeps that order); tests/domains.py gives
 # each worker its own ROS domains. Three workers on two cores: the ROS tests wait on process start-up
-# and DDS discovery, which a third worker fills (docs/benchmarks.md, test suite time).
+# and DDS discovery, which a third worker fills; a fourth was slower (592 s against 360-422 s for three
+# in the same hour, a loaded machine: docs/results/test_suite_speed.json, docs/benchmarks.md).
 # TEST_WORKERS=0 runs the suite serially. Tests marked `serial` compare timings against a run of their
 # own (tests/test_isolation.py: two ros-train runs at once against one alone), so they run after the
 # others, on a machine no other test loads; pytest's exit code 5 (PYTEST_ARGS selected none) is fine.
