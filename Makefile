@@ -31,7 +31,7 @@ $(DEPS_STAMP): requirements/base.txt requirements/ros-build.txt requirements/con
 	$(PY) -m pip install --quiet -c requirements/constraints.txt uv
 	$(PY) scripts/install_deps.py --quiet -r requirements/base.txt -r requirements/ros-build.txt -c requirements/constraints.txt
 	$(PY) scripts/fix_ros_cmake_paths.py $(VENV)
-	$(PY) -m pip install --quiet --no-deps --no-build-isolation $(foreach p,$(PKGS),-e ros_ws/src/$(p))
+	$(PY) scripts/install_deps.py --quiet --no-deps --no-build-isolation $(foreach p,$(PKGS),-e ros_ws/src/$(p))
 	touch $@
 
 # scripts/build_workspace.sh is the one workspace build, shared with docker/Dockerfile.
@@ -61,17 +61,10 @@ lint: setup
 # each worker its own ROS domains. Three workers on two cores: the ROS tests wait on process start-up
 # and DDS discovery, which a third worker fills; a fourth was slower (592 s against 360-422 s for three
 # in the same hour, a loaded machine: docs/results/test_suite_speed.json, docs/benchmarks.md).
-# TEST_WORKERS=0 runs the suite serially. Tests marked `serial` compare timings against a run of their
-# own (tests/test_isolation.py: two ros-train runs at once against one alone), so they run after the
-# others, on a machine no other test loads; pytest's exit code 5 (PYTEST_ARGS selected none) is fine.
-# SERIAL_FILES: the files that hold `serial` tests (tests/test_workspace.py checks that no other file
-# has one): without PYTEST_ARGS the serial phase collects only them, not the whole suite again (~7 s
-# of imports and assert rewriting for one test).
+# TEST_WORKERS=0 runs the suite in one process.
 TEST_WORKERS ?= 3
-SERIAL_FILES := tests/test_isolation.py
 test: lint
-	$(WITH_ENV) python -m pytest -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder -m "not serial" $(PYTEST_ARGS)
-	$(WITH_ENV) python -m pytest -m serial $(if $(PYTEST_ARGS),$(PYTEST_ARGS),$(SERIAL_FILES)) || [ $$? -eq 5 ]
+	$(WITH_ENV) python -m pytest -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder $(PYTEST_ARGS)
 
 constraints:
 	(echo "# Exact versions of every dependency, from 'pip freeze' of a working .venv (Python 3.11, CPU)."; \

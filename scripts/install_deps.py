@@ -4,6 +4,7 @@
 `make setup` runs it with the project's virtual environment's Python:
 
     .venv/bin/python scripts/install_deps.py -r requirements/base.txt -c requirements/constraints.txt
+    .venv/bin/python scripts/install_deps.py --no-deps --no-build-isolation -e ros_ws/src/uav_sim ...
 
 uv (a pinned wheel in constraints.txt, installed into the venv with pip first) downloads, unpacks and
 compiles the wheels to bytecode in parallel; pip does it one package at a time, which made the pinned

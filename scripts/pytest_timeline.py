@@ -4,7 +4,7 @@ records per file (docs/results/test_suite_speed.json was made this way).
 
     source env.sh
     PYTHONPATH=scripts:$PYTHONPATH TIMELINE_DIR=/tmp/tl python -m pytest -p pytest_timeline \\
-        -n 3 --dist loadfile --no-loadscope-reorder -m "not serial"
+        -n 3 --dist loadfile --no-loadscope-reorder
     python scripts/pytest_timeline.py /tmp/tl
 
 A file's wall seconds are the sum of its tests' setup, call and teardown (module fixtures count in the

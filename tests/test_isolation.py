@@ -10,7 +10,6 @@ import os
 import re
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import pytest
@@ -56,34 +55,24 @@ def _check_clean_run(out: Path, episodes: int, output: str) -> int:
 
 @pytest.mark.ros
 @pytest.mark.slow
-@pytest.mark.serial
 def test_two_runs_started_at_once_both_finish_on_domains_of_their_own(tmp_path: Path) -> None:
     """No ROS_DOMAIN_ID and no --domain-id, as a user types it twice: each run reserves its own domain
-    and finishes its episode budget within 1.5x the time of the same run alone (whole commands, start-up
-    included). Marked serial: make test runs it after the other tests, so that the pair and the run
-    alone see the same quiet machine."""
+    and finishes its episode budget as a run alone would, seeing nothing of the other: no participant
+    of the other stack in its logs, no episode it did not start, and in its trainer's counters no
+    foreign episode but the simulator's own episode 0, no reset without an answer and no episode lost
+    mid-way. These are what crosstalk produces, and unlike wall times they do not depend on how
+    busy the machine is."""
     env = self_choosing_env()
-    episodes = "4"
-    t0 = time.monotonic()
-    alone = _start(tmp_path / "alone", env, "--episodes", episodes)
-    output = _finish(alone)
-    alone_s = time.monotonic() - t0
-    assert alone.returncode == 0, output[-3000:]
-    _check_clean_run(tmp_path / "alone", 4, output)
-
-    t0 = time.monotonic()
-    pair = [_start(tmp_path / name, env, "--episodes", episodes) for name in ("first", "second")]
-    took: dict[str, float] = {}
-    outputs: dict[str, str] = {}
+    pair = [_start(tmp_path / name, env, "--episodes", "4") for name in ("first", "second")]
+    outputs = {name: _finish(proc) for name, proc in zip(("first", "second"), pair, strict=True)}
     for name, proc in zip(("first", "second"), pair, strict=True):
-        outputs[name] = _finish(proc)
-        took[name] = time.monotonic() - t0
         assert proc.returncode == 0, outputs[name][-3000:]
-    ids = {name: _check_clean_run(tmp_path / name, 4, outputs[name]) for name in took}
+    ids = {name: _check_clean_run(tmp_path / name, 4, outputs[name]) for name in outputs}
     assert ids["first"] != ids["second"], ids
-    print(f"alone {alone_s:.1f} s; at once: " + ", ".join(f"{n} {t:.1f} s" for n, t in took.items()))
-    for name, seconds in took.items():
-        assert seconds <= 1.5 * alone_s, f"{name} took {seconds:.1f} s against {alone_s:.1f} s alone"
+    for name in outputs:
+        counters = json.loads((tmp_path / name / "trainer_summary.json").read_text())["counters"]
+        assert counters["foreign_episodes"] <= 1, (name, counters)
+        assert counters["reset_failures"] == 0 and counters["lost_episodes"] == 0, (name, counters)
 
 
 @pytest.mark.ros

@@ -215,15 +215,3 @@ def test_the_longest_first_order_names_test_files_that_exist() -> None:
     longest = conftest.LONGEST_FIRST
     missing = [path for path in longest if not (REPO_ROOT / path).is_file()]
     assert not missing and len(set(longest)) == len(longest), missing
-
-
-def test_every_serial_test_is_in_a_file_the_serial_phase_collects() -> None:
-    """make test's serial phase collects only the Makefile's SERIAL_FILES: a `serial` test in any other
-    file would never run there (and the parallel phase leaves it out)."""
-    import re
-
-    makefile = (REPO_ROOT / "Makefile").read_text()
-    listed = set(re.search(r"^SERIAL_FILES := (.*)$", makefile, re.MULTILINE).group(1).split())
-    files = [*(REPO_ROOT / "tests").glob("test_*.py"), *(REPO_ROOT / "ros_ws/src").glob("*/test/test_*.py")]
-    marked = {str(p.relative_to(REPO_ROOT)) for p in files if re.search(r"mark\.serial\b", p.read_text())}
-    assert marked and marked <= listed, (marked, listed)
