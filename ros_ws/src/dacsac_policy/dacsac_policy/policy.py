@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +43,24 @@ DEFAULT_DISCRETE_ACTIONS = ((2.0, 0.0), (1.25, 1.0471975511965976), (1.25, -1.04
 # payload meta "exploration": how a sampling (training) policy picks actions
 EXPLORE_POLICY = "policy"  # sample the actor's distribution
 EXPLORE_UNIFORM = "uniform"  # the learner's data-acquisition stage: uniform random actions
+
+
+def actor_payload_meta(version: int, config: ActorConfig, max_range_m: float, fov_deg: Sequence[float],
+                       discrete_actions: Table | None = None, classified: float | None = None,
+                       camera: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The meta of an actor payload, the same for a saved policy and for the trainer's weights:
+    version, ActorConfig, depth max range (m), field of view (deg, horizontal and vertical), and where
+    the actor has them its action table ((v m/s, yaw rate rad/s) per index), its classified dead band
+    and its camera."""
+    meta: dict[str, Any] = {"version": int(version), "config": config.to_dict(),
+                            "max_range_m": float(max_range_m), "fov_deg": list(fov_deg)}
+    if discrete_actions is not None:
+        meta["discrete_actions"] = [list(a) for a in discrete_actions]
+    if classified is not None:
+        meta["classified"] = classified_meta(classified)
+    if camera is not None:
+        meta["camera"] = dict(camera)
+    return meta
 
 
 class Policy:
@@ -138,14 +157,8 @@ class Policy:
 
     def to_weights(self) -> bytes:
         """This policy as a payload (config, version, max range)."""
-        meta = {"version": self.version, "config": self.config.to_dict(), "max_range_m": self.max_range_m,
-                "fov_deg": list(self.fov_deg)}
-        if self.discrete_actions is not None:
-            meta["discrete_actions"] = [list(a) for a in self.discrete_actions]
-        if self.classified is not None:
-            meta["classified"] = classified_meta(self.classified)
-        if self.camera is not None:
-            meta["camera"] = dict(self.camera)
+        meta = actor_payload_meta(self.version, self.config, self.max_range_m, self.fov_deg,
+                                  self.discrete_actions, self.classified, self.camera)
         return encode_weights(self.actor.state_dict(), meta)
 
     @classmethod

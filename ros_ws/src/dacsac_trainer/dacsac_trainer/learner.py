@@ -17,8 +17,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from dacsac_policy.classified import classified_meta
-from dacsac_policy.policy import DEFAULT_FOV_DEG, EXPLORE_POLICY, EXPLORE_UNIFORM
+from dacsac_policy.policy import DEFAULT_FOV_DEG, EXPLORE_POLICY, EXPLORE_UNIFORM, actor_payload_meta
 from dacsac_policy.preprocess import depth_to_input
 from dacsac_policy.weights import encode_weights
 
@@ -352,21 +351,11 @@ class Learner:
     # weights and state -------------------------------------------------------------------------
     def actor_weights(self) -> tuple[int, bytes]:
         """(version, payload) with the actor's own self-contained state_dict and ActorConfig."""
-        meta = {
-            "version": self.version,
-            "config": self.actor_config.to_dict(),
-            "max_range_m": self.max_range_m,
-            "fov_deg": list(self.fov_deg),
-            # a policy node that samples (training) acts uniformly while the learner is still in its
-            # data-acquisition stage, as ``act`` does in-process
-            "exploration": EXPLORE_UNIFORM if self.in_warmup else EXPLORE_POLICY,
-        }
-        if self.discrete_actions is not None:
-            meta["discrete_actions"] = [list(a) for a in self.discrete_actions]
-        if self.classified is not None:
-            meta["classified"] = classified_meta(self.classified)
-        if self.camera is not None:
-            meta["camera"] = dict(self.camera)
+        meta = actor_payload_meta(self.version, self.actor_config, self.max_range_m, self.fov_deg,
+                                  self.discrete_actions, self.classified, self.camera)
+        # a policy node that samples (training) acts uniformly while the learner is still in its
+        # data-acquisition stage, as ``act`` does in-process
+        meta["exploration"] = EXPLORE_UNIFORM if self.in_warmup else EXPLORE_POLICY
         return self.version, encode_weights(self.agent.actor.state_dict(), meta)
 
     def state_dict(self, include_buffers: bool = True) -> dict[str, Any]:
