@@ -49,7 +49,10 @@ class SACConfig:
     [sac]) or discrete_target_entropy_ratio * log(n) (discrete); actor_update_every: actor and alpha
     step every k critic steps; grad_clip: max grad norm (None = off); n_step: the TD target sums
     this many rewards of the stored episode before it bootstraps (1 = one-step SAC [paper]; cut at
-    the episode's end, Rainbow/DrQ-v2 n-step returns without off-policy correction)."""
+    the episode's end, Rainbow/DrQ-v2 n-step returns without off-policy correction); max_alpha: a
+    ceiling on the temperature (None = off [paper]): after each temperature step alpha is clipped to
+    it, so a policy that has become surer than its entropy target is not pushed back to random
+    actions by an ever larger alpha."""
 
     gamma: float = 0.99
     tau: float = 0.01
@@ -64,6 +67,7 @@ class SACConfig:
     actor_update_every: int = 1
     grad_clip: float | None = 10.0
     n_step: int = 1
+    max_alpha: float | None = None
 
 
 @dataclass
@@ -216,6 +220,11 @@ class TrainConfig:
             raise ConfigError("sac.batch_size must be >= 1")
         if not 1 <= self.sac.n_step <= 100:
             raise ConfigError("sac.n_step must be in [1, 100]")
+        cap = self.sac.max_alpha
+        numeric = isinstance(cap, int | float) and not isinstance(cap, bool)
+        if cap is not None and (not numeric or not math.isfinite(cap) or cap < self.sac.init_alpha):
+            raise ConfigError(f"sac.max_alpha must be null or a finite number >= sac.init_alpha "
+                              f"({self.sac.init_alpha:g}), got {cap!r}")
         if not 0.0 <= self.eval.target_success <= 1.0:
             raise ConfigError("eval.target_success must be in [0, 1]")
         entropy = self.learning.entropy_after_pass

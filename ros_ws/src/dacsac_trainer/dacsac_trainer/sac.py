@@ -4,7 +4,7 @@ Batches are dicts of float32 tensors from ``buffers.DualPool.sample``: depth, st
 (physical units; discrete: index), reward, next_depth, next_state, done (1 = terminated, no bootstrap)
 and discount (gamma^m of an m-step transition, sac.n_step).
 Temperature: alpha = exp(log_alpha), trained on eq. 4, F(alpha) = E[-alpha log pi(a|s) - alpha H_target],
-through log_alpha.
+through log_alpha; with sac.max_alpha set, clipped to that ceiling after each step.
 """
 
 from __future__ import annotations
@@ -248,6 +248,9 @@ class SAC(Agent):
         self.alpha_opt.zero_grad(set_to_none=True)
         alpha_loss.backward()
         self.alpha_opt.step()
+        if self.cfg.sac.max_alpha is not None:
+            with torch.no_grad():
+                self.log_alpha.clamp_(max=math.log(float(self.cfg.sac.max_alpha)))
         return {
             "actor_loss": float(actor_loss.detach()),
             "entropy": float(-logp.detach().mean()),

@@ -415,3 +415,24 @@ def test_target_entropy_drops_once_from_the_first_passing_evaluation(small_confi
     for bad, extra in ((float("nan"), {}), ("low", {}), (True, {}), (-4.0, {"algo": "td3"})):
         with pytest.raises(ConfigError, match="entropy_after_pass"):
             small_config.with_overrides({"learning": {"entropy_after_pass": bad}, **extra})
+
+
+@pytest.mark.parametrize("mode", ["continuous", "discrete"])
+def test_temperature_ceiling_holds_alpha_where_the_entropy_target_would_raise_it(small_config, mode):
+    """sac.max_alpha: with an entropy target no policy can reach (5 nats above any), every temperature
+    step raises alpha; without a ceiling it climbs past its start, with one it stops at the ceiling
+    and the optimizer's state still steps (the clip acts on log_alpha, not on the gradient)."""
+    target = 5.0 + (math.log(3) if mode == "discrete" else 2.0)
+    over = {"action_mode": mode, "sac": {"target_entropy": target, "alpha_lr": 0.2}}
+    env = ToyCorridor()
+    free = Learner.from_env(env, small_config.with_overrides(over))
+    capped = Learner.from_env(env, small_config.with_overrides(
+        {**over, "sac": {**over["sac"], "max_alpha": 0.12}}))
+    for learner in (free, capped):
+        _fill(learner, env, 6)
+        assert learner.total_updates > 0
+    assert free.agent.alpha > 0.12 * 1.5, free.agent.alpha  # what the ceiling is there to stop
+    assert capped.agent.alpha == pytest.approx(0.12, rel=1e-6)
+    for bad in (0.0, -1.0, float("nan"), 0.05, True, "0.2"):  # 0.05: below init_alpha 0.1
+        with pytest.raises(ConfigError, match="max_alpha"):
+            small_config.with_overrides({"sac": {"max_alpha": bad}})
