@@ -51,6 +51,7 @@ def arm(run: Path) -> dict:
         "target_entropy_ratio": ratio,
         "target_entropy_nats": round(ratio * math.log(3), 4),
         "n_step": int(sac.get("n_step", 1)),
+        "max_alpha": sac.get("max_alpha"),  # the temperature ceiling (None: off)
         "episodes": stats["episodes"],
         "first_arrival_episode": stats["first_arrival_episode"],
         "passed": any(e["passed"] for e in evals),
