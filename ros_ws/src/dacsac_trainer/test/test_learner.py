@@ -273,6 +273,10 @@ def test_config_extends_another_file(tmp_path):
     assert shipped.env["v_min"] == 0.75  # a 400-step flight at the slowest command covers the corridor
     table = EnvConfig(**{**shipped.env, "action_mode": "discrete"}).discrete_table()
     assert table == ((1.0, 0.0), (1.0, math.pi / 3), (1.0, -math.pi / 3))
+    capped = TrainConfig.from_yaml(DEFAULT_CONFIG_PATH.parent / "make_train_alpha_cap.yaml")
+    # the measured ceiling arm: make train's learner and only the ceiling more (docs/learner.md)
+    assert capped.sac == dataclasses.replace(shipped.sac, max_alpha=0.1)
+    assert dataclasses.replace(capped, sac=shipped.sac) == shipped
 
 
 def _learning_rates(learner: Learner) -> dict[str, float]:
