@@ -121,8 +121,10 @@ class ForeignTrafficWatch:
         self._watched.append(Watched(kind, name, expected, own))
 
     # ------------------------------------------------------------------------------ the check
-    def check(self) -> list[ForeignTraffic]:
-        """Ask the graph now; returns (and reports) what was not reported before."""
+    def check(self, final: bool = False) -> list[ForeignTraffic]:
+        """Ask the graph now; returns (and reports) what was not reported before. ``final``: the node
+        is about to stop, so a finding is reported now with the names known so far instead of waiting
+        for the rest (a run shorter than NAME_WAIT_S would otherwise end without it)."""
         new: list[ForeignTraffic] = []
         for w in self._watched:
             nodes = self._endpoints(w)
@@ -137,7 +139,7 @@ class ForeignTrafficWatch:
             if any(UNKNOWN_NAME in n for n in others):
                 now = time.monotonic()
                 w.unnamed_since = now if w.unnamed_since is None else w.unnamed_since
-                if now - w.unnamed_since < NAME_WAIT_S:
+                if now - w.unnamed_since < NAME_WAIT_S and not final:
                     continue
             else:
                 w.unnamed_since = None

@@ -135,3 +135,31 @@ def test_an_endpoint_named_late_is_reported_once_with_its_name(monkeypatch: pyte
     clock[0] += graph.NAME_WAIT_S
     late = watch.check()
     assert len(late) == 1 and any(graph.UNKNOWN_NAME in n for n in late[0].nodes)
+
+
+def test_a_final_check_reports_at_once_with_the_names_known() -> None:
+    """check(final=True), as a node runs it on its way out: a finding still waiting for a name is
+    reported now, its known names given and the unknown one as rmw's placeholder, once."""
+    from types import SimpleNamespace
+
+    from dacsac_ros import graph
+
+    def info(name: str, namespace: str) -> SimpleNamespace:
+        return SimpleNamespace(node_name=name, node_namespace=namespace)
+
+    endpoints = [info("sim_node", "/sim0"), info("probe", "/"),
+                 info(graph.UNKNOWN_NAME, "_NODE_NAMESPACE_UNKNOWN_")]
+    node = SimpleNamespace(
+        get_name=lambda: "trainer_node", get_namespace=lambda: "/",
+        context=SimpleNamespace(get_domain_id=lambda: 9),
+        get_publishers_info_by_topic=lambda topic: list(endpoints),
+        get_logger=lambda: None)
+    reported: list = []
+    watch = ForeignTrafficWatch(node, on_foreign=reported.append, period_s=0)  # type: ignore[arg-type]
+    watch._add(PUBLISHERS, "/sim0/step_info", expected=1, own=0)
+    assert watch.check() == [] and reported == []  # waiting for the third name
+    found = watch.check(final=True)
+    assert reported == found and len(found) == 1
+    assert "/sim0/sim_node" in found[0].nodes and "/probe" in found[0].nodes
+    assert any(graph.UNKNOWN_NAME in n for n in found[0].nodes)
+    assert watch.check(final=True) == []  # once

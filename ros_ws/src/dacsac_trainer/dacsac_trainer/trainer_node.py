@@ -99,6 +99,7 @@ class TrainerNode(Node):
         # Another stack on this domain with the same namespaces takes this run's resets, commands and
         # weights, and feeds it episodes it did not start: an error that ends the run (_on_foreign).
         self.foreign = ForeignTrafficWatch(self, self._on_foreign, period_s=1.0)
+        self.closing = False
         for ns in [str(n).strip("/") for n in self.p["namespaces"]] or [""]:
             session = SimSession(ns, low, high, self.settings, expected_size=expected, warn=self.log.warn,
                                  note=self.get_logger().info, discrete_actions=self.learner.discrete_actions,
@@ -119,6 +120,16 @@ class TrainerNode(Node):
             f"ROS_DOMAIN_ID={self.context.get_domain_id()}")
         self.core.emit_progress(None, None)
         self.foreign.check()  # at start-up too: a participant discovered already is named at once
+
+    def close(self) -> int:
+        """The way out: name any other participant found since the last check (a short run can end
+        before its names are discovered), then the scheduler's finish (final checkpoint, exit code)."""
+        self.closing = True
+        try:
+            self.foreign.check(final=True)
+        except Exception as exc:  # a graph that is gone must not cost the final checkpoint
+            self.get_logger().warning(f"last check for other participants failed: {exc}")
+        return self.core.finish()
 
     # ----------------------------------------------------------------------------------- setup
     def _init_learner(self) -> tuple[int, bytes, dict[str, Any]]:
@@ -146,7 +157,7 @@ class TrainerNode(Node):
     def _on_foreign(self, found: ForeignTraffic) -> None:
         """Another participant on this stack's topics: log it as an error and end the run (code 3), or
         only warn with foreign_traffic:=warn."""
-        if self.p["foreign_traffic"] == "warn":
+        if self.p["foreign_traffic"] == "warn" or self.closing:  # closing: the run ends anyway
             self.get_logger().warning(found.message())
             return
         self.get_logger().error(found.message())
@@ -214,7 +225,7 @@ def main(args: list[str] | None = None) -> int:
     # is saved with the context still up.
     # The way out (Ctrl-C, SIGTERM, the budget, no simulator left, another stack) is the scheduler's
     # finish: the update in progress is counted and the final checkpoint saved; it returns the exit code.
-    return run_node(TrainerNode, "trainer_node", args, close=lambda node: node.core.finish(),
+    return run_node(TrainerNode, "trainer_node", args, close=lambda node: node.close(),
                     done=lambda node: node.core.finished, own_signals=True, timeout_s=0.05)
 
 
