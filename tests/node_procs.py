@@ -33,10 +33,15 @@ def reliable(depth: int, latched: bool = False) -> QoSProfile:
 stamp_ns = stamp_to_ns  # builtin_interfaces/Time as integer nanoseconds (dacsac_ros.stamps)
 
 
+def parameter_args(params: dict[str, Any]) -> list[str]:
+    """``-p k:=v ...``: a node's parameters as ROS command-line arguments (booleans as true/false)."""
+    return [a for k, v in params.items()
+            for a in ("-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}")]
+
+
 def ros_args(params: dict[str, Any]) -> list[str]:
-    """``--ros-args -p k:=v ...``: a node's parameters on its command line (booleans as true/false)."""
-    return ["--ros-args", *(a for k, v in params.items()
-                            for a in ("-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"))]
+    """``--ros-args -p k:=v ...``: a node's parameters on its command line."""
+    return ["--ros-args", *parameter_args(params)]
 
 
 def assert_process_refuses(command: list[str], params: dict[str, Any], needle: str, env: dict[str, str],
@@ -75,7 +80,7 @@ class NodeProcess:
                  log: Path, namespace: str) -> None:
         args = [*command, "--ros-args", "--params-file", str(params_file)]  # shipped YAML, then -p
         args += ["-r", f"__ns:={namespace}"]  # relative names only: foreign traffic on the domain stays out
-        args += ros_args(params)[1:]  # the -p k:=v pairs, without a second --ros-args
+        args += parameter_args(params)
         self.log = log
         self._out = open(log, "w")  # noqa: SIM115 - closed in stop()
         self.proc = subprocess.Popen(args, env=env, stdout=self._out, stderr=subprocess.STDOUT, text=True)
