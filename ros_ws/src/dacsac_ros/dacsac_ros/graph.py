@@ -29,6 +29,8 @@ FOREIGN_TRAFFIC_EXIT_CODE = 3
 
 # rmw's placeholder for an endpoint whose participant's node names have not been discovered yet
 UNKNOWN_NAME = "_NODE_NAME_UNKNOWN_"
+# A client the graph counts on a service but no node's client list names yet (discovery in progress)
+UNNAMED_CLIENT = "(unnamed)"
 # How long a finding may wait for its names before it is reported with the placeholder (s)
 NAME_WAIT_S = 5.0
 
@@ -136,7 +138,7 @@ class ForeignTrafficWatch:
                     others.remove(self._me)
             # Discovery can list an endpoint before its node's name: wait for the name a while, so the
             # report names the node (and is not made twice, once unnamed and once named).
-            if any(UNKNOWN_NAME in n for n in others):
+            if any(UNKNOWN_NAME in n or n == UNNAMED_CLIENT for n in others):
                 now = time.monotonic()
                 w.unnamed_since = now if w.unnamed_since is None else w.unnamed_since
                 if now - w.unnamed_since < NAME_WAIT_S and not final:
@@ -173,7 +175,7 @@ class ForeignTrafficWatch:
             if any(s == w.name for s, _types in services):
                 names.append(node_fqn(name, namespace))
         # Two nodes of one name are listed twice by the graph but their clients once per name query.
-        names += ["(unnamed)"] * max(0, count - len(names))
+        names += [UNNAMED_CLIENT] * max(0, count - len(names))
         return names[:count]
 
     def destroy(self) -> None:

@@ -163,3 +163,31 @@ def test_a_final_check_reports_at_once_with_the_names_known() -> None:
     assert "/sim0/sim_node" in found[0].nodes and "/probe" in found[0].nodes
     assert any(graph.UNKNOWN_NAME in n for n in found[0].nodes)
     assert watch.check(final=True) == []  # once
+
+
+def test_a_client_the_graph_cannot_name_yet_waits_for_its_name(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A service's client count can grow before any node's client list names the new client: the
+    report waits for the name as it does for a publisher's, and names it once it is known."""
+    from types import SimpleNamespace
+
+    from dacsac_ros import graph
+
+    clients = {("trainer_node", "/"): ["/sim0/reset"]}
+    count = [2]
+    clock = [100.0]
+    monkeypatch.setattr(graph.time, "monotonic", lambda: clock[0])
+    node = SimpleNamespace(
+        get_name=lambda: "trainer_node", get_namespace=lambda: "/",
+        context=SimpleNamespace(get_domain_id=lambda: 9),
+        count_clients=lambda service: count[0],
+        get_node_names_and_namespaces=lambda: list(clients),
+        get_client_names_and_types_by_node=lambda name, ns: [(s, ["std_srvs/srv/Trigger"])
+                                                             for s in clients[(name, ns)]],
+        get_logger=lambda: None)
+    watch = ForeignTrafficWatch(node, on_foreign=lambda f: None, period_s=0)  # type: ignore[arg-type]
+    watch._add(graph.CLIENTS, "/sim0/reset", expected=1, own=1)
+    assert watch.check() == []  # counted, not named yet
+    clock[0] += 1.0
+    clients[("trainer_node", "/other")] = ["/sim0/reset"]  # the name arrives
+    found = watch.check()
+    assert [f.nodes for f in found] == [("/other/trainer_node",)]
