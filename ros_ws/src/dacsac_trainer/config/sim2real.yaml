@@ -29,10 +29,12 @@ mount_pitch_deg: [-5.0, 5.0]
 # usually rated for 10+ m/s, so this is far from the airframe's limit but enough to lean (~5 deg).
 wind_mean: [0.0, 3.0]
 
-# Dryden turbulence intensity sigma_u = sigma_v (m/s). MIL-F-8785C low altitude: sigma_u =
-# sigma_w / (0.177 + 0.000823 h)^0.4 = 2.0 sigma_w at the 10 ft floor, with sigma_w = 0.1 W20;
-# light turbulence (W20 = 15 kt = 7.7 m/s) gives sigma_u = 1.5 m/s, the top of this range.
-wind_sigma: [0.0, 1.5]
+# Dryden turbulence intensity sigma_u = sigma_v (m/s). MIL-F-8785C low altitude: sigma_w = 0.1 W20
+# (W20: the mean wind at 20 ft) and sigma_u = sigma_w / (0.177 + 0.000823 h)^0.4 = 1.96 sigma_w at the
+# model's 10 ft floor, so sigma_u = 0.196 W20: 0.59 m/s for the 3 m/s top of wind_mean, the top of
+# this range. (Until 2026-12-22 the top was 1.5 m/s, the standard's "light turbulence" at W20 = 15 kt
+# = 7.7 m/s: the gustiness of a wind 2.6 times the strongest mean wind drawn here.)
+wind_sigma: [0.0, 0.6]
 # Dryden length scale L_u (m): h / (0.177 + 0.000823 h)^1.2 at the 10 ft floor = 23 m.
 wind_length_m: 23.0
 # Time constant (s) with which the horizontal velocity loop cancels a wind change (integral action).
