@@ -226,10 +226,12 @@ class Decision:
 
 def decide(policy: Any, depth: np.ndarray, pose: tuple[float, float, float] | None,
            goal: tuple[float, float] | None, deterministic: bool, max_speed: float, max_yaw_rate: float,
-           wait_for_goal: bool = False) -> Decision:
+           wait_for_goal: bool = False, last_command: tuple[float, float] = (0.0, 0.0)) -> Decision:
     """The command for a depth frame (metres) with the drone's ``pose`` (x, y m, yaw rad, odom frame)
     and the ``goal`` (x, y m). ``policy`` is a dacsac_policy.Policy or None (no weights yet).
-    ``wait_for_goal`` (lockstep): with odometry but no goal yet, wait for the goal instead of refusing."""
+    ``wait_for_goal`` (lockstep): with odometry but no goal yet, wait for the goal instead of refusing.
+    ``last_command``: the (v m/s, yaw rate rad/s) last sent to the drone, part of the state of an actor
+    whose encoder state_layout is heading_command (EncoderConfig), ignored by the others."""
     if policy is None:
         return Decision(key="no_weights",
                         reason="no policy weights yet (checkpoint parameter or policy/weights)")
@@ -242,6 +244,8 @@ def decide(policy: Any, depth: np.ndarray, pose: tuple[float, float, float] | No
             missing = "odom" if pose is None else "goal"
             return Decision(key="state", reason=f"no {missing} yet for the heading state")
         state = heading_state(pose[0], pose[1], pose[2], *goal)
+        if policy.config.encoder.state_layout == "heading_command":
+            state = (*state, float(last_command[0]), float(last_command[1]))
     t0 = time.perf_counter()
     try:
         action = policy.act(depth, state, deterministic=deterministic)

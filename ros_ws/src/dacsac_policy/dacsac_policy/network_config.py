@@ -22,6 +22,10 @@ class EncoderConfig:
     and attn2 after pool1.
     feature_dim: width of the fully connected layer after the conv trunk.
     state_dim: length of the heading state appended after the FC layer (0 for depth only).
+    state_layout: what the state holds (STATE_LAYOUTS): "heading", (cos, sin) of the heading error to
+    the goal (state_dim 2, or 0 for depth only); "heading_command", those plus the command the policy
+    issued for the previous frame, v (m/s) and yaw rate (rad/s), 0 and 0 before the first (state_dim 4;
+    uav_sim EnvConfig.state_command in training, the node's own last command in flight).
     """
 
     input_size: int = 32
@@ -31,8 +35,15 @@ class EncoderConfig:
     attention_reduction: int = 8
     feature_dim: int = 64
     state_dim: int = 2
+    state_layout: str = "heading"
 
     def __post_init__(self) -> None:
+        if self.state_layout not in STATE_LAYOUTS:
+            raise ValueError(f"EncoderConfig.state_layout must be one of {sorted(STATE_LAYOUTS)}, "
+                             f"got {self.state_layout!r}")
+        if self.state_dim not in STATE_LAYOUTS[self.state_layout]:
+            raise ValueError(f"EncoderConfig.state_dim {self.state_dim} does not fit state_layout "
+                             f"{self.state_layout!r} (allowed: {STATE_LAYOUTS[self.state_layout]})")
         self.channels = tuple(int(c) for c in self.channels)  # YAML gives lists
         if len(self.channels) != 4:
             raise ValueError(f"EncoderConfig.channels needs 4 entries, got {self.channels}")
@@ -42,6 +53,9 @@ class EncoderConfig:
             )
         if self.input_size % 16 != 0 or self.input_size < 16:
             raise ValueError(f"EncoderConfig.input_size must be a multiple of 16, got {self.input_size}")
+
+
+STATE_LAYOUTS = {"heading": (0, 2), "heading_command": (4,)}  # layout -> the state_dim values it allows
 
 
 @dataclass

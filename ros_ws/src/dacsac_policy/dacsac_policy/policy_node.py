@@ -82,6 +82,7 @@ class PolicyNode(Node):
         self._lockstep = self.p["mode"] == "lockstep"
         self._pairs: StampPairs[tuple[Any, np.ndarray], Odometry] = StampPairs()  # lockstep
         self._answers = AnswerCache(void_on_rewind=self._lockstep)  # stamp -> the command sent
+        self._last_command = (0.0, 0.0)  # (v, yaw rate) last published on cmd_vel
         self._fresh = Staleness(float(self.p["depth_timeout"]), float(self.p["odom_timeout"]))
         self._camera = CameraFit(float(self.p["fov_tolerance_deg"]))
         self._odom: Odometry | None = None
@@ -142,6 +143,7 @@ class PolicyNode(Node):
     def _publish(self, stamp: Any, v: float, w: float, score: float | None = None) -> None:
         twist = Twist()
         twist.linear.x, twist.angular.z = float(v), float(w)
+        self._last_command = (float(v), float(w))  # what the drone was told: a heading_command actor's state
         stamped = TwistStamped(twist=twist)
         stamped.header.stamp, stamped.header.frame_id = stamp, "base_link"
         self.cmd_pub.publish(stamped if self.p["cmd_vel_stamped"] else twist)
@@ -270,7 +272,8 @@ class PolicyNode(Node):
             p = odom.pose.pose
             pose = (p.position.x, p.position.y, yaw_from_quaternion(p.orientation))
         d = decide(self.policy, depth, pose, self._goal, bool(self.p["deterministic"]),
-                   float(self.p["max_speed"]), float(self.p["max_yaw_rate"]), wait_for_goal=self._lockstep)
+                   float(self.p["max_speed"]), float(self.p["max_yaw_rate"]), wait_for_goal=self._lockstep,
+                   last_command=self._last_command)
         if d.inference_s is not None:
             self._latencies.append(d.inference_s)
         if d.wait:  # the latched goal can come after the first observation: answer it then,

@@ -202,6 +202,10 @@ class TrainConfig:
             raise ConfigError(f"action_mode must be one of {ACTION_MODES}, got {self.action_mode!r}")
         if self.algo == "td3" and self.action_mode != "continuous":
             raise ConfigError("td3 needs action_mode 'continuous'")
+        command_state = bool((self.env or {}).get("state_command", False))
+        if command_state != (self.network.encoder.state_layout == "heading_command"):
+            raise ConfigError("env.state_command: true and network.encoder.state_layout: heading_command "
+                              "(state_dim: 4) go together: the env's state is what the encoder reads")
         if self.buffer.mode not in ("dual", "single"):
             raise ConfigError(f"buffer.mode must be 'dual' or 'single', got {self.buffer.mode!r}")
         if not 0.0 <= self.buffer.success_fraction <= 1.0:

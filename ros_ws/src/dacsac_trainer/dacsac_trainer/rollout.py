@@ -142,7 +142,8 @@ def rounds_summary(outcomes: list[str], rewards: list[float], trajectories: list
 def flight_overrides(policy: Any, cfg: TrainConfig) -> dict[str, Any]:
     """The config overrides that make the env fly ``policy``'s actions as its payload says: the action
     mode of its kind and, for a discrete or classified actor, its own table (and dead band), so that the
-    env step maps an output exactly as Policy.twist (policy_node, fly-mavlink) does."""
+    env step maps an output exactly as Policy.twist (policy_node, fly-mavlink) does; and the state the
+    actor reads (env.state_command for an encoder whose state_layout is heading_command)."""
     if policy.config.kind == "categorical":
         mode = "discrete"
     else:
@@ -152,4 +153,7 @@ def flight_overrides(policy: Any, cfg: TrainConfig) -> dict[str, Any]:
         env["discrete_actions"] = [list(a) for a in policy.discrete_actions]
     if mode == "classified":
         env["classify_dead_band"] = float(policy.classified)
-    return {"action_mode": mode, "env": env}
+    enc = policy.config.encoder
+    env["state_command"] = enc.state_layout == "heading_command"
+    return {"action_mode": mode, "env": env,
+            "network": {"encoder": {"state_layout": enc.state_layout, "state_dim": enc.state_dim}}}

@@ -46,7 +46,7 @@ from __future__ import annotations
 import math
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -127,6 +127,9 @@ class SimSession:
     # action learned is the actor's score u (add_actor_output), what the critic must see, taken only
     # when the command of its stamp is the table entry classify(u) names; any other pair is rejected
     classified: float | None = None
+    # learners whose state_layout is heading_command (uav_sim EnvConfig.state_command): each observation's
+    # state also gets the command flown in the step before it, (v m/s, yaw rate rad/s), (0, 0) at step 0
+    command_state: bool = False
 
     def __post_init__(self) -> None:
         self.action_low = np.asarray(self.action_low, dtype=np.float32)
@@ -370,7 +373,38 @@ class SimSession:
             return self._ready.pop(0)
         return None
 
+    def _twist(self, action: Any) -> tuple[float, float]:
+        """The (v, yaw rate) the simulator flew for a learned action (a table entry for discrete and
+        classified learners, the clipped command itself for continuous ones)."""
+        if self.discrete_actions is None:
+            a = np.asarray(action, dtype=np.float32).reshape(2)
+            return float(a[0]), float(a[1])
+        index = int(action) if self.classified is None else classify(float(np.asarray(action).reshape(-1)[0]),
+                                                                     self.classified)
+        v, w = self.discrete_actions[index]
+        return float(v), float(w)
+
+    def _with_commands(self, ep: FinishedEpisode) -> FinishedEpisode:
+        """``ep`` with the previous command appended to every state (command_state). A transition whose
+        step before it is missing (a flushed episode) is left out: its previous command is unknown."""
+        def extend(obs: dict[str, np.ndarray], command: tuple[float, float]) -> dict[str, np.ndarray]:
+            state = np.concatenate([np.asarray(obs["state"], np.float32), np.asarray(command, np.float32)])
+            return {**obs, "state": state}
+
+        flown = {t.step: self._twist(t.action) for t in ep.transitions}
+        kept = []
+        for t in ep.transitions:
+            before = (0.0, 0.0) if t.step == 0 else flown.get(t.step - 1)
+            if before is None:
+                ep.missing += 1
+                continue
+            kept.append(replace(t, obs=extend(t.obs, before), next_obs=extend(t.next_obs, flown[t.step])))
+        ep.transitions = kept
+        return ep
+
     def _route(self, ep: FinishedEpisode) -> None:
+        if self.command_state:
+            ep = self._with_commands(ep)
         if self.state == RESETTING:
             self.held.append(ep)  # its owner is known once the reset is answered
             return

@@ -57,6 +57,7 @@ class CorridorBatch:
         self.perturb = [EpisodePerturbation(control_period=config.control_period) for _ in range(n)]
         self.latency = np.zeros(n)
         self.commands = np.zeros((n, s2r.max_latency_steps(config.control_period), 2))  # newest first
+        self.last_command = np.zeros((n, 2))  # the (v, w) flown in the previous step, for state_command
         self.mount_pitch = np.zeros(n)
         self.wind_mean, self.wind_sigma = np.zeros((n, 2)), np.zeros(n)
         self.odom_std, self.drift = np.zeros(n), np.zeros(n)
@@ -112,6 +113,7 @@ class CorridorBatch:
         cfg = self.config
         s2r = cfg.sim2real
         self.commands[i] = 0.0  # hovering before the first command
+        self.last_command[i] = 0.0
         self.odom_err[i] = 0.0
         if not s2r.enabled:
             return
@@ -196,6 +198,7 @@ class CorridorBatch:
         else:
             v_cmd, w_cmd = act[:, 0], act[:, 1]
         traj = integrate(self.drones, v_cmd, w_cmd, noise, active, period, dyn, wind if s2r.wind else None)
+        self.last_command[active] = act[active]
         if s2r.odometry:
             e = self.odom_err
             e[active, :2] = self.odom_std[active, None] * odom_n[active, :2]
@@ -261,9 +264,14 @@ class CorridorBatch:
         return depth
 
     def state_features(self) -> NDArray[np.float32]:
-        """(N, 2) float32: cos and sin of the heading error to the goal."""
+        """(N, 2) float32: cos and sin of the heading error to the goal; (N, 4) with EnvConfig.state_command:
+        then the command issued in the previous step, v (m/s) and yaw rate (rad/s), as clipped to the
+        action bounds (0, 0 before the first step; under a latency it may not be acting yet)."""
         e = self.heading_error()
-        return np.stack([np.cos(e), np.sin(e)], axis=1).astype(np.float32)
+        cols = [np.cos(e), np.sin(e)]
+        if self.config.state_command:
+            cols += [self.last_command[:, 0], self.last_command[:, 1]]
+        return np.stack(cols, axis=1).astype(np.float32)
 
     def info(self, i: int) -> dict:
         d = self.drones

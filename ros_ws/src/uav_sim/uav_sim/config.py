@@ -43,7 +43,10 @@ class EnvConfig:
     Randomness (all seeded): start_jitter_xy (m, uniform +-), start_jitter_z (m), start_jitter_yaw_deg,
     actuation noise and gusts in `dynamics`, depth noise in `depth_noise`.
     include_state: observation is a Dict with "depth" and "state" (cos, sin of the heading error to the
-    goal); False gives the plain depth Box.
+    goal); False gives the plain depth Box. state_command: the state also carries the command flown
+    in the previous step, (v m/s, yaw rate rad/s; 0, 0 before the first), so a policy can tell what is
+    still acting under a latency: state (cos, sin, v_prev, w_prev), the layout "heading_command" of
+    dacsac_policy's EncoderConfig.state_layout.
     sim2real: per-episode latency, control rate, tilt, camera mount, wind, odometry and depth-noise
     randomisation (uav_sim.perturb.Sim2RealConfig; all off by default).
     """
@@ -64,6 +67,7 @@ class EnvConfig:
     discrete_actions: tuple[tuple[float, float], ...] | None = None
     classify_dead_band: float = 1.0 / 3.0
     include_state: bool = True
+    state_command: bool = False
     start_jitter_xy: float = 0.3
     start_jitter_z: float = 0.1
     start_jitter_yaw_deg: float = 5.0
@@ -112,6 +116,8 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.action_mode: {self.action_mode!r} is not one of {ACTION_MODES}")
         if not 0.0 < self.classify_dead_band < 1.0:
             raise ValueError("EnvConfig.classify_dead_band must lie in (0, 1)")
+        if self.state_command and not self.include_state:
+            raise ValueError("EnvConfig.state_command needs include_state (the command is part of the state)")
         if not 0 <= self.v_min <= self.v_max:
             raise ValueError("EnvConfig: need 0 <= v_min <= v_max")
         if self.control_period <= 0 or self.episode_time_s <= 0 or (self.max_steps or 1) <= 0:
@@ -160,6 +166,11 @@ class EnvConfig:
         """The CameraConfig the renderers draw (render size, intrinsics, offsets, mount pitch)."""
         return self.camera.render_config(forward_offset=self.camera_forward_offset,
                                          mount_pitch_deg=self.camera_mount_pitch_deg)
+
+    @property
+    def state_dim(self) -> int:
+        """Length of the observation's state vector: 2 (cos, sin), 4 with state_command, 0 without a state."""
+        return 0 if not self.include_state else 4 if self.state_command else 2
 
     def discrete_table(self) -> tuple[tuple[float, float], ...]:
         """The (v, yaw rate) presets of the discrete actions: forward, turn left, turn right."""

@@ -55,6 +55,15 @@ def quaternion_zyx(yaw: float, pitch: float, roll: float) -> tuple[float, float,
     )
 
 
+def _state_space(config: EnvConfig) -> spaces.Box:
+    """(cos, sin) of the heading error in [-1, 1], then with state_command the previous (v, w) command."""
+    low, high = [-1.0, -1.0], [1.0, 1.0]
+    if config.state_command:
+        low += [0.0, -config.yaw_rate_max]
+        high += [config.v_max, config.yaw_rate_max]
+    return spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
+
+
 def make_spaces(config: EnvConfig) -> tuple[spaces.Space, spaces.Space]:
     """(observation_space, action_space) of one environment for a config."""
     depth = spaces.Box(
@@ -62,7 +71,7 @@ def make_spaces(config: EnvConfig) -> tuple[spaces.Space, spaces.Space]:
     )
     if config.include_state:
         obs: spaces.Space = spaces.Dict(
-            {"depth": depth, "state": spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)}
+            {"depth": depth, "state": _state_space(config)}
         )
     else:
         obs = depth
