@@ -406,6 +406,43 @@ def test_classified_actor_publishes_table_twists_and_its_own_output(ros, tmp_pat
     assert set(named) == {0, 1, 2}, named
 
 
+def test_command_state_actor_reads_the_twist_it_last_published(ros, tmp_path: Path) -> None:
+    """An actor whose state_layout is heading_command gets (cos, sin, v, w) with (v, w) the twist the node
+    last published on cmd_vel, as the training env gives it the command flown in the step before."""
+    start, client = ros
+    enc = EncoderConfig(input_size=16, channels=(4, 4, 4, 4), feature_dim=8, state_layout="heading_command",
+                        state_dim=4)
+    torch.manual_seed(5)
+    policy = Policy(ActorConfig(encoder=enc, hidden_dim=16), version=1)
+    with torch.no_grad():
+        for p in policy.actor.parameters():
+            p.mul_(3.0)
+    ckpt = tmp_path / "command_state.safetensors"
+    ckpt.write_bytes(policy.to_weights())
+    local = Policy.from_weights(ckpt.read_bytes())
+    image = np.linspace(1.0, 8.0, 64, dtype=np.float32)[None].repeat(48, axis=0)
+    start({"checkpoint": str(ckpt), "deterministic": True, "diagnostics_period": 0.2})
+    client.publish_goal(50.0, 0.0)  # odometry at (2, 0) facing +x: heading state (1, 0)
+    client.spin_until(lambda: diag_values(client), 40, "the node's diagnostics")
+    for attempt in range(6):  # a loaded host may match the node's depth reader after the first frame
+        try:
+            client.ask(timeout=5.0, what="a first answer")
+            break
+        except AssertionError:
+            if attempt == 5:
+                raise
+    time.sleep(0.5)  # every answer to the retries is in
+    last = client.cmds[-1].twist
+    prev, used_command = (last.linear.x, last.angular.z), False
+    for _ in range(6):
+        twist = client.ask().twist
+        expected = local.act(image, (1.0, 0.0, *prev))
+        assert (twist.linear.x, twist.angular.z) == pytest.approx(tuple(float(x) for x in expected), abs=1e-5)
+        used_command |= not np.allclose(local.act(image, (1.0, 0.0, 0.0, 0.0)), expected, atol=1e-4)
+        prev = (twist.linear.x, twist.angular.z)
+    assert used_command  # the previous command changed an answer: the state is not the heading alone
+
+
 def test_closed_loop_with_sim_node(ros, tmp_path: Path) -> None:
     """sim_node and policy_node in lockstep: every step answers the previous observation's stamp."""
     start, client = ros
