@@ -161,6 +161,25 @@ def test_drone_mode_recomputes_the_simulators_rewards(collected: Path) -> None:
     assert matched == EPISODES
 
 
+def test_command_state_reading_adds_the_command_flown_the_step_before(collected: Path) -> None:
+    """For heading_command learners (offline.load_bags), each state is the heading plus the previous
+    step's command from the bag: (0, 0) at step 0, then the action learned one step earlier."""
+    from dacsac_trainer.bags.reader import EpisodeReader
+
+    plain = {ep.episode_id: ep for _ns, ep in EpisodeReader([collected]).episodes()}
+    seen = 0
+    for _ns, ep in EpisodeReader([collected], command_state=True).episodes():
+        ref = plain[ep.episode_id]
+        assert ep.length == ref.length
+        for k, (t, r) in enumerate(zip(ep.transitions, ref.transitions, strict=True)):
+            assert t.obs["state"].shape == (4,) and np.array_equal(t.obs["state"][:2], r.obs["state"])
+            before = [0.0, 0.0] if k == 0 else ref.transitions[k - 1].action.tolist()
+            assert t.obs["state"][2:].tolist() == pytest.approx(before)
+            assert t.next_obs["state"][2:].tolist() == pytest.approx(r.action.tolist())
+            seen += 1
+    assert seen > 0
+
+
 def test_offline_training_gives_a_checkpoint_eval_flies(collected: Path, tmp_path: Path) -> None:
     out = tmp_path / "offline"
     res = _dacsac(

@@ -67,7 +67,9 @@ class EpisodeReader:
     """Rebuild finished episodes from one or more bags; see the module docstring.
 
     ``episodes()`` yields ``(namespace, FinishedEpisode)`` as each episode completes, so a large bag
-    never has to fit in memory; :attr:`report` and :attr:`stats` fill while it runs.
+    never has to fit in memory; :attr:`report` and :attr:`stats` fill while it runs. ``command_state``:
+    each state also gets the command flown in the step before (SimSession.command_state), for learners
+    whose encoder state_layout is heading_command.
     """
 
     def __init__(
@@ -79,6 +81,7 @@ class EpisodeReader:
         drone: DroneRules | None = None,
         force_drone: bool = False,
         flush_s: float = 2.0,
+        command_state: bool = False,
     ) -> None:
         self.bags = [Path(b) for b in bags]
         self.low = np.asarray(DEFAULT_ACTION_LOW if action_low is None else action_low, np.float32)
@@ -86,13 +89,13 @@ class EpisodeReader:
         self.settings = SessionSettings(flush_s=flush_s, max_range_m=max_range_m)
         self.drone = drone
         self.force_drone = force_drone
+        self.command_state = command_state
         self.report = BagReport()
         self.stats = ReadStats()
 
     def _session(self, ns: str, warnings: Counter) -> SimSession:
-        return SimSession(
-            ns, self.low, self.high, self.settings, warn=lambda key, _text: warnings.update([key])
-        )
+        return SimSession(ns, self.low, self.high, self.settings,
+                          warn=lambda key, _text: warnings.update([key]), command_state=self.command_state)
 
     def episodes(self) -> Iterator[tuple[str, FinishedEpisode]]:
         for bag in self.bags:
