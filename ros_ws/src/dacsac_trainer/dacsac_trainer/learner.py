@@ -155,6 +155,23 @@ class Learner:
         st = torch.from_numpy(s)[None] if self.state_dim else None
         return self.agent.act(torch.from_numpy(x)[None], st, deterministic)
 
+    def act_batch(self, obs: Any, pending_steps: int = 0, deterministic: bool = False) -> np.ndarray:
+        """Actions for a batch of B observations (``{"depth": (B, 1, H, W), "state": (B, state_dim)}`` or a
+        bare depth batch): float32 (B, action_dim) or int64 (B,) indices. During the data-acquisition
+        stage (``warmup_steps``, counting ``pending_steps`` flown but not yet learned) every row is a
+        uniform random action, unless deterministic. One batched forward pass; with B = 1 the same
+        actions and generator draws as ``act``."""
+        depth = obs["depth"] if isinstance(obs, dict) else obs
+        n = len(depth)
+        if not deterministic and self.total_steps + pending_steps < self.config.learning.warmup_steps:
+            rows = [self.random_action() for _ in range(n)]
+            return np.asarray(rows, dtype=np.int64 if self.discrete else np.float32)
+        pairs = [self._split_obs({"depth": depth[i], "state": obs.get("state")[i]} if isinstance(obs, dict)
+                                 and obs.get("state") is not None else depth[i]) for i in range(n)]
+        x = torch.from_numpy(np.stack([p[0] for p in pairs]))
+        st = torch.from_numpy(np.stack([p[1] for p in pairs])) if self.state_dim else None
+        return self.agent.act_batch(x, st, deterministic)
+
     @property
     def in_warmup(self) -> bool:
         """True while the learned episodes hold fewer than ``learning.warmup_steps`` transitions: the

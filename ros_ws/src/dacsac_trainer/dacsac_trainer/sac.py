@@ -168,14 +168,21 @@ class SAC(Agent):
     # acting ------------------------------------------------------------------------------------
     @torch.no_grad()
     def act(self, depth: torch.Tensor, state: torch.Tensor | None, deterministic: bool) -> np.ndarray | int:
+        out = self.act_batch(depth, state, deterministic)
+        return int(out[0]) if self.discrete else out[0]
+
+    @torch.no_grad()
+    def act_batch(self, depth: torch.Tensor, state: torch.Tensor | None, deterministic: bool) -> np.ndarray:
+        """Actions of a batch: float32 (B, action_dim) physical, or int64 (B,) indices (discrete)."""
         feat = self.actor.encoder(depth, state)
         if self.discrete:
             logits, _ = self.actor.dist_params(feat)
             if deterministic:
-                return int(logits.argmax(1).item())
-            return int(torch.multinomial(torch.softmax(logits, 1), 1, generator=self.gen).item())
+                return logits.argmax(1).numpy().astype(np.int64)
+            picks = torch.multinomial(torch.softmax(logits, 1), 1, generator=self.gen)
+            return picks[:, 0].numpy().astype(np.int64)
         a = self.actor.deterministic(feat) if deterministic else self.actor.sample(feat, self.gen)[0]
-        return self.actor.to_physical(a)[0].numpy().astype(np.float32)
+        return self.actor.to_physical(a).numpy().astype(np.float32)
 
     # learning ----------------------------------------------------------------------------------
     def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:

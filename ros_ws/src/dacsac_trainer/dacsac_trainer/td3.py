@@ -29,11 +29,16 @@ class TD3(Agent):
 
     @torch.no_grad()
     def act(self, depth: torch.Tensor, state: torch.Tensor | None, deterministic: bool) -> np.ndarray:
+        return self.act_batch(depth, state, deterministic)[0]
+
+    @torch.no_grad()
+    def act_batch(self, depth: torch.Tensor, state: torch.Tensor | None, deterministic: bool) -> np.ndarray:
+        """Physical actions float32 (B, action_dim) of a batch, exploration noise unless deterministic."""
         a = self.actor.deterministic(self.actor.encoder(depth, state))
         if not deterministic:
             noise = torch.randn(a.shape, generator=self.gen) * self.cfg.td3.exploration_noise
             a = (a + noise).clamp(-1.0, 1.0)
-        return self.actor.to_physical(a)[0].numpy().astype(np.float32)
+        return self.actor.to_physical(a).numpy().astype(np.float32)
 
     def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
         obs, nxt = self._augment(batch)

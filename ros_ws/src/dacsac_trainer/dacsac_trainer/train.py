@@ -20,6 +20,7 @@ import argparse
 import json
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -51,8 +52,10 @@ class WorldCycle:
         self.order = order
         self.seed = seed
 
-    def options(self, episode: int) -> tuple[str, dict[str, Any]]:
-        name = self.names[episode % len(self.names)]
+    def options(self, episode: int, slot: int | None = None) -> tuple[str, dict[str, Any]]:
+        """(name, reset options) of ``episode``'s world: entry ``slot`` of the list (default the episode
+        number) modulo its length; a generated world is seeded by the episode."""
+        name = self.names[(episode if slot is None else slot) % len(self.names)]
         if name == "random":
             from uav_sim.generator import generate_world
 
@@ -63,6 +66,42 @@ class WorldCycle:
     def first(self) -> tuple[str | Any, str | None]:
         _, opts = self.options(0)
         return opts["world"], opts["obstacle_order"]
+
+
+def flown_episodes(env: Any, learner: Learner, cfg: TrainConfig, worlds: WorldCycle, start: int, end: int,
+                   drones: int) -> Iterator[tuple[int, str, Any, float]]:
+    """(episode, world name, EpisodeResult, wall s of its flight) for episodes start .. end - 1.
+
+    drones 1: one episode at a time in ``env``, each learned before the next flies. drones N > 1:
+    rounds of N episodes flown side by side (vector_collect.fly_round), the worlds of ``worlds`` taking
+    turns by round (a generated one seeded by the round's first episode), each episode with its own
+    seed, handed out after the whole round (delayed learning at the round's scale); the wall time of a
+    round is shared evenly by its episodes."""
+    if drones <= 1:
+        for ep in range(start, end):
+            name, opts = worlds.options(ep)
+            t0 = time.perf_counter()
+            res = run_episode(env, lambda o: learner.act(o), seed=episode_seed(cfg.seed, ep), options=opts)
+            yield ep, name, res, time.perf_counter() - t0
+        return
+    from dacsac_trainer.vector_collect import fly_round, make_vector_env
+
+    venvs: dict[int, Any] = {}
+    try:
+        for first in range(start, end, drones):
+            n = min(drones, end - first)
+            name, opts = worlds.options(first, slot=first // drones)  # the worlds take turns by round
+            if n not in venvs:
+                venvs[n] = make_vector_env(cfg, n, opts["world"], opts["obstacle_order"])
+            t0 = time.perf_counter()
+            seeds = [episode_seed(cfg.seed, first + i) for i in range(n)]
+            results = fly_round(venvs[n], learner, seeds, opts)
+            wall = (time.perf_counter() - t0) / n
+            for i, res in enumerate(results):
+                yield first + i, name, res, wall
+    finally:
+        for venv in venvs.values():
+            venv.close()
 
 
 def resume_config(cfg: TrainConfig, config_path: str | Path | None, seed: int | None) -> TrainConfig:
@@ -108,12 +147,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=1,
         help="torch threads (default 1: tiny ops on a shared 2-core CPU stall with 2)",
     )
+    parser.add_argument(
+        "--drones",
+        type=int,
+        default=1,
+        help="episodes flown side by side per round in one vector env, learned after the round "
+        "(default 1: one at a time, each learned before the next)",
+    )
     parser.add_argument("--no-tensorboard", action="store_true", help="skip TensorBoard event files")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def main(args: argparse.Namespace) -> int:
     torch.set_num_threads(max(1, args.threads))
+    if args.drones < 1:
+        print(f"dacsac train: --drones must be >= 1, got {args.drones}", file=sys.stderr)
+        return 2
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     extra: dict[str, Any] | None = None
@@ -158,11 +207,10 @@ def main(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     run.go()
-    bar = tqdm(range(start, args.episodes), initial=start, total=args.episodes, disable=args.quiet, unit="ep")
-    for ep in bar:
-        name, opts = worlds.options(ep)
-        t0 = time.perf_counter()
-        res = run_episode(env, lambda o: learner.act(o), seed=episode_seed(cfg.seed, ep), options=opts)
+    bar = tqdm(total=args.episodes, initial=start, disable=args.quiet, unit="ep")
+    for ep, name, res, wall in flown_episodes(env, learner, cfg, worlds, start, args.episodes, args.drones):
+        bar.update(1)
+        t0 = time.perf_counter() - wall
         stats = run.learn(res.transitions, res.success)
         run.episode_done(stats, steps=len(res.transitions), reward=res.reward, outcome=res.outcome,
                          success=res.success, world=name, wall_s=time.perf_counter() - t0)
