@@ -34,6 +34,8 @@ COMMANDS: list[tuple[str, str, str]] = [
 
 BENCH_COMMANDS: list[tuple[str, str, str]] = [
     ("learner", "dacsac_trainer.bench_learner", "SAC updates/s and actor inference latency p50/p99"),
+    ("collect", "dacsac_trainer.bench_collect",
+     "the training loop, one drone vs N side by side: collection steps/s, updates/s"),
     ("sim", "uav_sim.bench", "depth frames/s of both backends and env steps/s, single and batched"),
     ("ros", "dacsac_trainer.bench_ros", "ROS 2 loop (sim, policy, trainer processes) vs in-process steps/s"),
     ("bags", "dacsac_trainer.bags.bench", "bag read throughput (MB/s, transitions/s) on a 1 GB bag"),

@@ -104,3 +104,24 @@ def test_train_with_drones_takes_worlds_by_round_and_refuses_zero(tmp_path) -> N
     assert summary["total_steps"] == sum(int(r["steps"]) for r in rows)  # every flown episode was learned
     args.drones = 0
     assert train.main(args) == 2
+
+
+def test_bench_collect_times_both_loops_past_the_warm_up(tmp_path) -> None:
+    from dacsac_trainer import bench_collect
+
+    over = small_overrides()
+    over["learning"]["warmup_steps"] = 60
+    over["env"] = {"max_steps": 30}
+    path = tmp_path / "small.yaml"
+    path.write_text(yaml.safe_dump(over))
+    parser = argparse.ArgumentParser()
+    bench_collect.add_arguments(parser)
+    out = tmp_path / "bench.json"
+    args = parser.parse_args(["--config", str(path), "--drones", "1", "3", "--fill", "1", "--episodes", "3",
+                              "--json", str(out)])
+    assert bench_collect.main(args) == 0
+    rows = json.loads(out.read_text())["rows"]
+    assert [r["drones"] for r in rows] == [1, 3]
+    for r in rows:
+        assert r["episodes"] == 3 and r["steps"] > 0 and r["updates"] > 0
+        assert r["collection_steps_per_s"] > 0 and r["updates_per_s"] > 0 and 0 < r["collection_share"] < 1
