@@ -66,6 +66,8 @@ PLACES: list[tuple[str, str]] = [
     ("dacsac_trainer.train", "experiments"),
     ("dacsac_trainer.evaluate", "experiments"),
     ("dacsac_trainer.parallel_eval", "experiments"),
+    ("dacsac_trainer.vector_collect", "experiments"),
+    ("dacsac_trainer.bench_collect", "experiments"),
     ("dacsac_trainer.robustness", "experiments"),
     ("dacsac_trainer.study", "experiments"),
     ("dacsac_trainer.bench_learner", "experiments"),

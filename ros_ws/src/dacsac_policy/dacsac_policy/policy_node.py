@@ -37,7 +37,7 @@ from dacsac_ros.graph import ForeignTrafficWatch
 from dacsac_ros.params import declare_parameters, set_parameters
 from dacsac_ros.qos import latched_qos, reliable_qos, sensor_qos
 from dacsac_ros.spin import run_node
-from dacsac_ros.stamps import stamp_to_ns, yaw_from_quaternion
+from dacsac_ros.stamps import odometry_pose, stamp_to_ns
 from dacsac_ros.throttle import ThrottledLog
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped, Vector3Stamped
@@ -267,11 +267,7 @@ class PolicyNode(Node):
             self.stats["answered"] += 1  # so simulator and trainer agree on a_t even if one answer was lost
             self._publish(stamp, *sent)
             return
-        pose = None
-        if odom is not None:
-            p = odom.pose.pose
-            pose = (p.position.x, p.position.y, yaw_from_quaternion(p.orientation))
-        d = decide(self.policy, depth, pose, self._goal, bool(self.p["deterministic"]),
+        d = decide(self.policy, depth, odometry_pose(odom), self._goal, bool(self.p["deterministic"]),
                    float(self.p["max_speed"]), float(self.p["max_yaw_rate"]), wait_for_goal=self._lockstep,
                    last_command=self._last_command)
         if d.inference_s is not None:

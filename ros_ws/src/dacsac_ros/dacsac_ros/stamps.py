@@ -36,3 +36,11 @@ def yaw_from_quaternion(q: Any) -> float:
     """
     x, y, z, w = float(q.x), float(q.y), float(q.z), float(q.w)
     return math.atan2(2.0 * (w * z + x * y), (w * w + x * x) - (y * y + z * z))
+
+
+def odometry_pose(odom: Any) -> tuple[float, float, float] | None:
+    """(x m, y m, yaw rad) of a ``nav_msgs/Odometry`` (its pose.pose, in its header frame), None for None."""
+    if odom is None:
+        return None
+    p = odom.pose.pose
+    return float(p.position.x), float(p.position.y), yaw_from_quaternion(p.orientation)

@@ -17,7 +17,6 @@ it to ``--json`` if given.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import time
@@ -27,6 +26,7 @@ from typing import Any
 import torch
 
 from dacsac_trainer.config import load_config
+from dacsac_trainer.json_out import emit_json
 from dacsac_trainer.learner import Learner
 from dacsac_trainer.rollout import make_env
 from dacsac_trainer.train import WorldCycle, flown_episodes
@@ -84,9 +84,5 @@ def main(args: argparse.Namespace) -> int:
     result = {"config": args.config, "world": args.world, "fill": args.fill, "rows": rows,
               "threads": args.threads, "cpu_count": os.cpu_count(),
               "machine": platform.processor() or platform.machine(), "torch": torch.__version__}
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(text + "\n")
+    emit_json(result, args.json)
     return 0

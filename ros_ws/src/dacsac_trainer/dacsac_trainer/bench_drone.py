@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import math
 import os
 import platform
@@ -39,6 +38,8 @@ from typing import Any
 import numpy as np
 from dacsac_ros.domains import StackDomain, add_domain_argument, child_domain_environment, enter_domain
 from dacsac_ros.stamps import stamp_to_ns
+
+from dacsac_trainer.json_out import emit_json
 
 REPO_ROOT = Path(__file__).resolve().parents[4]
 DRONE_YAML = REPO_ROOT / "ros_ws" / "src" / "dacsac_bringup" / "config" / "drone.yaml"
@@ -246,9 +247,5 @@ def main(args: argparse.Namespace) -> int:
         if domain is None:
             return 2
         report = {**run(args, domain), "ros_domain": domain.describe()}
-    text = json.dumps(report, indent=2)
-    print(text)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(text + "\n")
+    emit_json(report, args.json)
     return 0

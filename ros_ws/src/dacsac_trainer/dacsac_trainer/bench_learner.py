@@ -9,7 +9,6 @@ batch 128, p99 <= 2 ms per observation.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import time
@@ -21,6 +20,7 @@ import torch
 from dacsac_policy.policy import Policy
 
 from dacsac_trainer.config import BASELINES, load_config
+from dacsac_trainer.json_out import emit_json
 from dacsac_trainer.learner import Learner
 
 
@@ -145,9 +145,5 @@ def main(args: argparse.Namespace) -> int:
         args.config, args.baseline, args.updates, args.acts, args.threads, args.act_threads, args.image,
         args.profile,
     )
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(text + "\n")
+    emit_json(result, args.json)
     return 0

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import os
 import platform
 import tempfile
@@ -28,6 +27,7 @@ from typing import Any
 import yaml
 from dacsac_ros.domains import add_domain_argument, announce_domain
 
+from dacsac_trainer.json_out import emit_json
 from dacsac_trainer.launcher.config import StackOptions, discovery_range
 from dacsac_trainer.launcher.supervise import run_stack
 
@@ -166,9 +166,5 @@ def main(args: argparse.Namespace) -> int:
     except (RuntimeError, FileNotFoundError, ValueError) as exc:
         print(f"bench ros: {exc}")
         return 1
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(text + "\n")
+    emit_json(result, args.json)
     return 0
