@@ -126,6 +126,17 @@ class Client(Participant):
             setattr(msg, k, v)
         self.depth_pub.publish(msg)
 
+    def first_answer(self, attempts: int = 6) -> TwistStamped:
+        """ask() until one frame is answered: a loaded host may match the node's depth reader only after
+        the first frames."""
+        for attempt in range(attempts):
+            try:
+                return self.ask(timeout=5.0, what="a first answer")
+            except AssertionError:
+                if attempt == attempts - 1:
+                    raise
+        raise AssertionError("attempts must be >= 1")
+
     def ask(self, key: int | None = None, timeout: float = 10.0, what: str = "", **depth: Any
             ) -> TwistStamped:
         """Publish depth then odometry of one stamp; wait for the cmd_vel with that stamp."""
@@ -385,13 +396,7 @@ def test_classified_actor_publishes_table_twists_and_its_own_output(ros, tmp_pat
     start({"checkpoint": str(ckpt), "deterministic": False, "diagnostics_period": 0.2})
     client.publish_goal(50.0, 0.0)
     client.spin_until(lambda: diag_values(client), 40, "the node's diagnostics")
-    for attempt in range(6):  # a loaded host may match the node's depth reader after the first frame
-        try:
-            client.ask(timeout=5.0, what="a first answer")
-            break
-        except AssertionError:
-            if attempt == 5:
-                raise
+    client.first_answer()
     keys = [stamp_ns(client.ask().header.stamp) for _ in range(30)]
     client.spin_until(lambda: set(keys) <= {stamp_ns(m.header.stamp) for m in scores}, 10,
                       "an actor output for every answer")
@@ -424,13 +429,7 @@ def test_command_state_actor_reads_the_twist_it_last_published(ros, tmp_path: Pa
     start({"checkpoint": str(ckpt), "deterministic": True, "diagnostics_period": 0.2})
     client.publish_goal(50.0, 0.0)  # odometry at (2, 0) facing +x: heading state (1, 0)
     client.spin_until(lambda: diag_values(client), 40, "the node's diagnostics")
-    for attempt in range(6):  # a loaded host may match the node's depth reader after the first frame
-        try:
-            client.ask(timeout=5.0, what="a first answer")
-            break
-        except AssertionError:
-            if attempt == 5:
-                raise
+    client.first_answer()
     time.sleep(0.5)  # every answer to the retries is in
     last = client.cmds[-1].twist
     prev, used_command = (last.linear.x, last.angular.z), False

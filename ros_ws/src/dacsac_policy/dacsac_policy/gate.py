@@ -244,7 +244,7 @@ def decide(policy: Any, depth: np.ndarray, pose: tuple[float, float, float] | No
             missing = "odom" if pose is None else "goal"
             return Decision(key="state", reason=f"no {missing} yet for the heading state")
         state = heading_state(pose[0], pose[1], pose[2], *goal)
-        if policy.config.encoder.state_layout == "heading_command":
+        if policy.config.encoder.state_has_command:
             state = (*state, float(last_command[0]), float(last_command[1]))
     t0 = time.perf_counter()
     try:

@@ -54,6 +54,11 @@ class EncoderConfig:
         if self.input_size % 16 != 0 or self.input_size < 16:
             raise ValueError(f"EncoderConfig.input_size must be a multiple of 16, got {self.input_size}")
 
+    @property
+    def state_has_command(self) -> bool:
+        """True when the state carries the previous command (state_layout heading_command)."""
+        return self.state_layout == "heading_command"
+
 
 STATE_LAYOUTS = {"heading": (0, 2), "heading_command": (4,)}  # layout -> the state_dim values it allows
 

@@ -203,7 +203,7 @@ class TrainConfig:
         if self.algo == "td3" and self.action_mode != "continuous":
             raise ConfigError("td3 needs action_mode 'continuous'")
         command_state = bool((self.env or {}).get("state_command", False))
-        if command_state != (self.network.encoder.state_layout == "heading_command"):
+        if command_state != self.network.encoder.state_has_command:
             raise ConfigError("env.state_command: true and network.encoder.state_layout: heading_command "
                               "(state_dim: 4) go together: the env's state is what the encoder reads")
         if self.buffer.mode not in ("dual", "single"):

@@ -149,7 +149,7 @@ class Learner:
     def act(self, obs: Any, deterministic: bool = False) -> np.ndarray | int:
         """Action for one observation; uniform random during the first ``warmup_steps`` unless
         deterministic."""
-        if not deterministic and self.total_steps + len(self._current) < self.config.learning.warmup_steps:
+        if self._acts_at_random(len(self._current), deterministic):
             return self.random_action()
         x, s = self._split_obs(obs)
         st = torch.from_numpy(s)[None] if self.state_dim else None
@@ -162,15 +162,21 @@ class Learner:
         uniform random action, unless deterministic. One batched forward pass; with B = 1 the same
         actions and generator draws as ``act``."""
         depth = obs["depth"] if isinstance(obs, dict) else obs
+        state = obs.get("state") if isinstance(obs, dict) else None
         n = len(depth)
-        if not deterministic and self.total_steps + pending_steps < self.config.learning.warmup_steps:
+        if self._acts_at_random(pending_steps, deterministic):
             rows = [self.random_action() for _ in range(n)]
             return np.asarray(rows, dtype=np.int64 if self.discrete else np.float32)
-        pairs = [self._split_obs({"depth": depth[i], "state": obs.get("state")[i]} if isinstance(obs, dict)
-                                 and obs.get("state") is not None else depth[i]) for i in range(n)]
+        pairs = [self._split_obs(depth[i] if state is None else {"depth": depth[i], "state": state[i]})
+                 for i in range(n)]
         x = torch.from_numpy(np.stack([p[0] for p in pairs]))
         st = torch.from_numpy(np.stack([p[1] for p in pairs])) if self.state_dim else None
         return self.agent.act_batch(x, st, deterministic)
+
+    def _acts_at_random(self, pending_steps: int, deterministic: bool) -> bool:
+        """A sampled action is uniform while the learned steps plus ``pending_steps`` (flown, not yet
+        learned) are fewer than ``learning.warmup_steps``, the data-acquisition stage."""
+        return not deterministic and self.total_steps + pending_steps < self.config.learning.warmup_steps
 
     @property
     def in_warmup(self) -> bool:

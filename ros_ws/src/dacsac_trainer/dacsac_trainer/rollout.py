@@ -154,6 +154,6 @@ def flight_overrides(policy: Any, cfg: TrainConfig) -> dict[str, Any]:
     if mode == "classified":
         env["classify_dead_band"] = float(policy.classified)
     enc = policy.config.encoder
-    env["state_command"] = enc.state_layout == "heading_command"
+    env["state_command"] = enc.state_has_command
     return {"action_mode": mode, "env": env,
             "network": {"encoder": {"state_layout": enc.state_layout, "state_dim": enc.state_dim}}}

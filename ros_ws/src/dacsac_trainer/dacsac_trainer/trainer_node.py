@@ -100,7 +100,7 @@ class TrainerNode(Node):
         # weights, and feeds it episodes it did not start: an error that ends the run (_on_foreign).
         self.foreign = ForeignTrafficWatch(self, self._on_foreign, period_s=1.0)
         self.closing = False
-        command_state = self.learner.actor_config.encoder.state_layout == "heading_command"
+        command_state = self.learner.actor_config.encoder.state_has_command
         for ns in [str(n).strip("/") for n in self.p["namespaces"]] or [""]:
             session = SimSession(ns, low, high, self.settings, expected_size=expected, warn=self.log.warn,
                                  note=self.get_logger().info, discrete_actions=self.learner.discrete_actions,

@@ -6,6 +6,7 @@ import argparse
 import csv
 import itertools
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,6 +24,16 @@ def _config(**learning) -> TrainConfig:
     over["learning"].update(learning)
     over["env"] = {"max_steps": 30, "image_width": 32, "image_height": 32}
     return TrainConfig().with_overrides(over)
+
+
+def _small_yaml(tmp_path, **learning) -> Path:
+    """small_overrides() with 30-step episodes as a YAML file, for the command-line tests."""
+    over = small_overrides()
+    over["learning"].update(learning)
+    over["env"] = {"max_steps": 30}
+    path = tmp_path / "small.yaml"
+    path.write_text(yaml.safe_dump(over))
+    return path
 
 
 def _same(a, b) -> bool:
@@ -85,10 +96,7 @@ def test_act_batch_is_uniform_during_warm_up_and_the_network_after() -> None:
 
 
 def test_train_with_drones_takes_worlds_by_round_and_refuses_zero(tmp_path) -> None:
-    over = small_overrides()
-    over["env"] = {"max_steps": 30}
-    path = tmp_path / "small.yaml"
-    path.write_text(yaml.safe_dump(over))
+    path = _small_yaml(tmp_path)
     parser = argparse.ArgumentParser()
     train.add_arguments(parser)
     out = tmp_path / "run"
@@ -109,11 +117,7 @@ def test_train_with_drones_takes_worlds_by_round_and_refuses_zero(tmp_path) -> N
 def test_bench_collect_times_both_loops_past_the_warm_up(tmp_path) -> None:
     from dacsac_trainer import bench_collect
 
-    over = small_overrides()
-    over["learning"]["warmup_steps"] = 60
-    over["env"] = {"max_steps": 30}
-    path = tmp_path / "small.yaml"
-    path.write_text(yaml.safe_dump(over))
+    path = _small_yaml(tmp_path, warmup_steps=60)
     parser = argparse.ArgumentParser()
     bench_collect.add_arguments(parser)
     out = tmp_path / "bench.json"

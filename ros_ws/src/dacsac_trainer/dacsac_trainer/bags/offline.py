@@ -70,7 +70,7 @@ def load_bags(learner: Learner, bags: list[Path], rules: Any, force_drone: bool 
         max_range_m=learner.max_range_m,
         drone=rules,
         force_drone=force_drone,
-        command_state=learner.actor_config.encoder.state_layout == "heading_command",
+        command_state=learner.actor_config.encoder.state_has_command,
     )
     ratio = learner.config.learning.update_ratio
     learner.config.learning.update_ratio = 0.0  # storing only: observe_episode then runs no update
