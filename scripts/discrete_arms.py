@@ -52,6 +52,7 @@ def arm(run: Path) -> dict:
         "target_entropy_nats": round(ratio * math.log(3), 4),
         "n_step": int(sac.get("n_step", 1)),
         "max_alpha": sac.get("max_alpha"),  # the temperature ceiling (None: off)
+        "flight_ema": sac.get("flight_ema"),  # the averaged flight actor's rate (None: off)
         "episodes": stats["episodes"],
         "first_arrival_episode": stats["first_arrival_episode"],
         "passed": any(e["passed"] for e in evals),

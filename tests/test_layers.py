@@ -57,6 +57,7 @@ PLACES: list[tuple[str, str]] = [
     ("dacsac_trainer.bags.collect", "adapters"),
     ("dacsac_trainer.bags.collector", "adapters"),
     ("dacsac_trainer.bench_ros", "adapters"),
+    ("dacsac_trainer.bench_multihost", "adapters"),
     ("dacsac_trainer.bench_drone", "adapters"),
     ("dacsac_trainer.info", "adapters"),
     ("dacsac_trainer.sim_link", "adapters"),

@@ -29,10 +29,10 @@ from dacsac_ros.domains import add_domain_argument, announce_domain
 
 from dacsac_trainer.json_out import emit_json
 from dacsac_trainer.launcher.config import StackOptions, discovery_range
-from dacsac_trainer.launcher.supervise import run_stack
+from dacsac_trainer.launcher.supervise import StackResult, run_stack
 
 
-def _learner_yaml(config_path: str | None, learn: bool, max_steps: int, image: int, path: Path) -> Path:
+def write_learner_yaml(config_path: str | None, learn: bool, max_steps: int, image: int, path: Path) -> Path:
     from dacsac_trainer.config import load_config
 
     cfg = load_config(config_path)
@@ -90,9 +90,8 @@ def run_in_process(learner_yaml: Path, world: str, episodes: int, seed: int) -> 
             "steps_per_s": round(steps / wall, 1)}
 
 
-def run_ros(learner_yaml: Path, world: str, episodes: int, seed: int, max_steps: int, image: int,
-            num_sims: int, out: Path, domain_id: int | None) -> dict[str, Any]:
-    """The same loop as separate ROS 2 processes, started and stopped by dacsac ros-train's machinery."""
+def stack_yaml(out: Path, world: str, episodes: int, num_sims: int, max_steps: int, image: int) -> Path:
+    """The benchmark's stack YAML (also every node's params file): lockstep, stochastic policy, no plots."""
     params = {
         "/dacsac_stack": {"ros__parameters": {"world": world, "episodes": episodes, "num_sims": num_sims}},
         "/**/sim_node": {"ros__parameters": {"mode": "lockstep", "image_width": image, "image_height": image,
@@ -102,12 +101,14 @@ def run_ros(learner_yaml: Path, world: str, episodes: int, seed: int, max_steps:
                                                  "save_buffers": False}},
     }
     out.mkdir(parents=True, exist_ok=True)
-    cfg_path = out / "bench_stack.yaml"
-    cfg_path.write_text(yaml.safe_dump(params, sort_keys=False))
-    opts = StackOptions(config_path=cfg_path, world=world, episodes=episodes, num_sims=num_sims,
-                        out_dir=out, seed=seed, train_config=str(learner_yaml), eval_rounds=0,
-                        report=False, progress=False, domain_id=domain_id, discovery=discovery_range(None))
-    result = run_stack(opts, announce=lambda domain: announce_domain("bench ros", domain))
+    path = out / "bench_stack.yaml"
+    path.write_text(yaml.safe_dump(params, sort_keys=False))
+    return path
+
+
+def loop_rate(out: Path, episodes: int, result: StackResult) -> dict[str, Any]:
+    """Steps/s of a finished stack run from its episodes.csv: the learned steps over the wall time from
+    the first episode's start to the last one's end (start-up and shutdown excluded, reported apart)."""
     rows = list(csv.DictReader((out / "episodes.csv").open())) if (out / "episodes.csv").exists() else []
     if result.returncode != 0 or len(rows) < episodes:
         raise RuntimeError(f"ROS loop failed: {result.reason}; {len(rows)} of {episodes} episodes; logs in "
@@ -118,9 +119,20 @@ def run_ros(learner_yaml: Path, world: str, episodes: int, seed: int, max_steps:
     loop = last_end - first_start
     return {"steps": steps, "episodes": len(rows), "wall_s": round(loop, 3),
             "steps_per_s": round(steps / loop, 1), "stack_wall_s": round(result.wall_s, 1),
-            "startup_and_shutdown_s": round(result.wall_s - loop, 1), "num_sims": num_sims,
+            "startup_and_shutdown_s": round(result.wall_s - loop, 1),
             "updates": sum(int(r["updates"]) for r in rows),
             "ros_domain": result.domain.describe() if result.domain is not None else None}
+
+
+def run_ros(learner_yaml: Path, world: str, episodes: int, seed: int, max_steps: int, image: int,
+            num_sims: int, out: Path, domain_id: int | None) -> dict[str, Any]:
+    """The same loop as separate ROS 2 processes, started and stopped by dacsac ros-train's machinery."""
+    cfg_path = stack_yaml(out, world, episodes, num_sims, max_steps, image)
+    opts = StackOptions(config_path=cfg_path, world=world, episodes=episodes, num_sims=num_sims,
+                        out_dir=out, seed=seed, train_config=str(learner_yaml), eval_rounds=0,
+                        report=False, progress=False, domain_id=domain_id, discovery=discovery_range(None))
+    result = run_stack(opts, announce=lambda domain: announce_domain("bench ros", domain))
+    return {**loop_rate(out, episodes, result), "num_sims": num_sims}
 
 
 def run(world: str = "env1", episodes: int = 20, max_steps: int = 100, image: int = 32, seed: int = 0,
@@ -128,9 +140,9 @@ def run(world: str = "env1", episodes: int = 20, max_steps: int = 100, image: in
         domain_id: int | None = None) -> dict[str, Any]:
     out = Path(out or tempfile.mkdtemp(prefix="dacsac-bench-ros-"))
     out.mkdir(parents=True, exist_ok=True)
-    learner_yaml = _learner_yaml(config, learn, max_steps, image, out / "bench_learner.yaml")
-    in_proc = run_in_process(learner_yaml, world, episodes, seed)
-    ros = run_ros(learner_yaml, world, episodes, seed, max_steps, image, num_sims, out / "ros", domain_id)
+    learner_path = write_learner_yaml(config, learn, max_steps, image, out / "bench_learner.yaml")
+    in_proc = run_in_process(learner_path, world, episodes, seed)
+    ros = run_ros(learner_path, world, episodes, seed, max_steps, image, num_sims, out / "ros", domain_id)
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     return {
         "benchmark": "ros-loop-vs-in-process",
@@ -145,14 +157,19 @@ def run(world: str = "env1", episodes: int = 20, max_steps: int = 100, image: in
     }
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
+def add_loop_arguments(parser: argparse.ArgumentParser, episodes_help: str) -> None:
+    """The loop's options, shared with ``bench multihost``."""
     parser.add_argument("--world", default="env1")
-    parser.add_argument("--episodes", type=int, default=20, help="episodes per loop (default 20)")
+    parser.add_argument("--episodes", type=int, default=20, help=episodes_help)
     parser.add_argument("--max-steps", dest="max_steps", type=int, default=100, help="episode step limit")
     parser.add_argument("--image", type=int, default=32, help="depth image side in px (default 32)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--config", help="learner config YAML (default: dacsac_trainer/config/default.yaml)")
-    parser.add_argument("--learn", action="store_true", help="keep the config's update ratio in both loops")
+    parser.add_argument("--learn", action="store_true", help="keep the config's update ratio")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_loop_arguments(parser, "episodes per loop (default 20)")
     parser.add_argument("--num-sims", dest="num_sims", type=int, default=1, help="simulators in the ROS loop")
     parser.add_argument("--out", type=Path, help="folder for the ROS run's logs (default: a temp folder)")
     add_domain_argument(parser)

@@ -38,6 +38,8 @@ BENCH_COMMANDS: list[tuple[str, str, str]] = [
      "the training loop, one drone vs N side by side: collection steps/s, updates/s"),
     ("sim", "uav_sim.bench", "depth frames/s of both backends and env steps/s, single and batched"),
     ("ros", "dacsac_trainer.bench_ros", "ROS 2 loop (sim, policy, trainer processes) vs in-process steps/s"),
+    ("multihost", "dacsac_trainer.bench_multihost",
+     "training farm across network-namespace hosts: steps/s with 1, 2, ... remote simulators (root)"),
     ("bags", "dacsac_trainer.bags.bench", "bag read throughput (MB/s, transitions/s) on a 1 GB bag"),
     ("drone", "dacsac_trainer.bench_drone", "flight profile vs a best-effort 640x480 camera: latency"),
 ]

@@ -52,7 +52,10 @@ class SACConfig:
     the episode's end, Rainbow/DrQ-v2 n-step returns without off-policy correction); max_alpha: a
     ceiling on the temperature (None = off [paper]): after each temperature step alpha is clipped to
     it, so a policy that has become surer than its entropy target is not pushed back to random
-    actions by an ever larger alpha."""
+    actions by an ever larger alpha. flight_ema: the actor that flies (training flights, evaluations,
+    every exported payload) is a Polyak average of the trained actor, moved by this rate after every
+    actor step (None = off [paper]: the trained actor flies); the average has its own copy of a shared
+    encoder, so consecutive weight versions differ by a fraction of one step's change."""
 
     gamma: float = 0.99
     tau: float = 0.01
@@ -68,6 +71,7 @@ class SACConfig:
     grad_clip: float | None = 10.0
     n_step: int = 1
     max_alpha: float | None = None
+    flight_ema: float | None = None
 
 
 @dataclass
@@ -229,6 +233,10 @@ class TrainConfig:
         if cap is not None and (not numeric or not math.isfinite(cap) or cap < self.sac.init_alpha):
             raise ConfigError(f"sac.max_alpha must be null or a finite number >= sac.init_alpha "
                               f"({self.sac.init_alpha:g}), got {cap!r}")
+        ema = self.sac.flight_ema
+        if ema is not None and (isinstance(ema, bool) or not isinstance(ema, int | float)
+                                or not 0.0 < ema <= 1.0 or self.algo != "sac"):
+            raise ConfigError(f"sac.flight_ema must be null or a rate in (0, 1] with algo 'sac', got {ema!r}")
         if not 0.0 <= self.eval.target_success <= 1.0:
             raise ConfigError("eval.target_success must be in [0, 1]")
         entropy = self.learning.entropy_after_pass

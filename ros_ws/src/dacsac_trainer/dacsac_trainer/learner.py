@@ -379,7 +379,7 @@ class Learner:
         # a policy node that samples (training) acts uniformly while the learner is still in its
         # data-acquisition stage, as ``act`` does in-process
         meta["exploration"] = EXPLORE_UNIFORM if self.in_warmup else EXPLORE_POLICY
-        return self.version, encode_weights(self.agent.actor.state_dict(), meta)
+        return self.version, encode_weights(self.agent.flight_actor.state_dict(), meta)
 
     def state_dict(self, include_buffers: bool = True) -> dict[str, Any]:
         return {

@@ -5,6 +5,8 @@ Batches are dicts of float32 tensors from ``buffers.DualPool.sample``: depth, st
 and discount (gamma^m of an m-step transition, sac.n_step).
 Temperature: alpha = exp(log_alpha), trained on eq. 4, F(alpha) = E[-alpha log pi(a|s) - alpha H_target],
 through log_alpha; with sac.max_alpha set, clipped to that ceiling after each step.
+Flight actor: with sac.flight_ema set, ``flight_actor`` (what acts and is exported) is a Polyak average
+of the trained ``actor``, encoder included; otherwise it is the trained actor itself.
 """
 
 from __future__ import annotations
@@ -76,6 +78,7 @@ class Agent:
         self.actor = Actor(actor_cfg, encoder=self.critic.encoder if shared else None)
         if not shared:
             self.actor.encoder.to(memory_format=torch.channels_last)
+        self.flight_actor = self.actor  # what acts and is exported (SAC may average it: sac.flight_ema)
         actor_params = self.actor.head_params() if shared else list(self.actor.parameters())
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.sac.critic_lr, fused=True)
         self.actor_opt = torch.optim.Adam(actor_params, lr=cfg.sac.actor_lr, fused=True)
@@ -160,6 +163,11 @@ class SAC(Agent):
             self.target_entropy = cfg.sac.discrete_target_entropy_ratio * math.log(actor_cfg.n_actions)
         else:
             self.target_entropy = -float(actor_cfg.action_dim)
+        self.flight_ema = cfg.sac.flight_ema
+        if self.flight_ema is not None:
+            self.flight_actor = copy.deepcopy(self.actor)  # its own encoder, even when the actor shares
+            for p in self.flight_actor.parameters():
+                p.requires_grad_(False)
 
     @property
     def alpha(self) -> float:
@@ -173,16 +181,18 @@ class SAC(Agent):
 
     @torch.no_grad()
     def act_batch(self, depth: torch.Tensor, state: torch.Tensor | None, deterministic: bool) -> np.ndarray:
-        """Actions of a batch: float32 (B, action_dim) physical, or int64 (B,) indices (discrete)."""
-        feat = self.actor.encoder(depth, state)
+        """Actions of a batch from the flight actor: float32 (B, action_dim) physical, or int64 (B,)
+        indices (discrete)."""
+        actor = self.flight_actor
+        feat = actor.encoder(depth, state)
         if self.discrete:
-            logits, _ = self.actor.dist_params(feat)
+            logits, _ = actor.dist_params(feat)
             if deterministic:
                 return logits.argmax(1).numpy().astype(np.int64)
             picks = torch.multinomial(torch.softmax(logits, 1), 1, generator=self.gen)
             return picks[:, 0].numpy().astype(np.int64)
-        a = self.actor.deterministic(feat) if deterministic else self.actor.sample(feat, self.gen)[0]
-        return self.actor.to_physical(a).numpy().astype(np.float32)
+        a = actor.deterministic(feat) if deterministic else actor.sample(feat, self.gen)[0]
+        return actor.to_physical(a).numpy().astype(np.float32)
 
     # learning ----------------------------------------------------------------------------------
     def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
@@ -258,6 +268,8 @@ class SAC(Agent):
         if self.cfg.sac.max_alpha is not None:
             with torch.no_grad():
                 self.log_alpha.clamp_(max=math.log(float(self.cfg.sac.max_alpha)))
+        if self.flight_ema is not None:
+            soft_update(self.flight_actor, self.actor, float(self.flight_ema))
         return {
             "actor_loss": float(actor_loss.detach()),
             "entropy": float(-logp.detach().mean()),
@@ -271,6 +283,8 @@ class SAC(Agent):
         d = self.base_state_dict()
         d["log_alpha"] = self.log_alpha.detach().clone()
         d["alpha_opt"] = self.alpha_opt.state_dict()
+        if self.flight_actor is not self.actor:
+            d["flight_actor"] = self.flight_actor.state_dict()
         return d
 
     def load_state_dict(self, d: dict[str, Any]) -> None:
@@ -278,3 +292,6 @@ class SAC(Agent):
         with torch.no_grad():
             self.log_alpha.copy_(d["log_alpha"])
         self.alpha_opt.load_state_dict(d["alpha_opt"])
+        if self.flight_actor is not self.actor:
+            # a checkpoint made without the average starts it at the trained actor
+            self.flight_actor.load_state_dict(d.get("flight_actor", d["actor"]))

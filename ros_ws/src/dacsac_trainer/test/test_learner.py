@@ -440,3 +440,50 @@ def test_temperature_ceiling_holds_alpha_where_the_entropy_target_would_raise_it
     for bad in (0.0, -1.0, float("nan"), 0.05, True, "0.2"):  # 0.05: below init_alpha 0.1
         with pytest.raises(ConfigError, match="max_alpha"):
             small_config.with_overrides({"sac": {"max_alpha": bad}})
+
+
+def _flat(module: torch.nn.Module) -> torch.Tensor:
+    return torch.cat([p.detach().reshape(-1) for p in module.parameters()])
+
+
+@pytest.mark.parametrize("mode", ["continuous", "discrete"])
+def test_flight_average_moves_by_its_rate_and_is_what_flies_and_is_exported(small_config, mode):
+    """sac.flight_ema: after every actor step the flight actor (own encoder copy) moves by exactly that
+    rate toward the trained actor, computed here from the weights before and after one update; the
+    exported payload and act() are the average's, not the trained actor's; a resume keeps it."""
+    rate = 0.2
+    cfg = small_config.with_overrides({"action_mode": mode, "sac": {"flight_ema": rate}})
+    env = ToyCorridor()
+    learner = Learner.from_env(env, cfg)
+    agent = learner.agent
+    assert agent.flight_actor is not agent.actor
+    assert agent.flight_actor.encoder is not agent.critic.encoder  # not moved by critic steps
+    _fill(learner, env, 8)
+    batch = learner.sample_batch()
+    before = _flat(agent.flight_actor)
+    agent.update(batch)
+    expected = (1 - rate) * before + rate * _flat(agent.actor)
+    assert torch.allclose(_flat(agent.flight_actor), expected, atol=1e-6)
+    assert not torch.allclose(_flat(agent.flight_actor), _flat(agent.actor), atol=1e-4)
+
+    payload = Policy.from_weights(learner.actor_weights()[1])
+    assert torch.allclose(_flat(payload.actor), _flat(agent.flight_actor))
+    obs = env.reset(seed=3)[0]
+    assert learner.act(obs, deterministic=True) == pytest.approx(payload.act(obs["depth"], obs["state"],
+                                                                             deterministic=True))
+
+    resumed = Learner.from_env(env, cfg)
+    resumed.load_state_dict(learner.state_dict(include_buffers=False))
+    assert torch.equal(_flat(resumed.agent.flight_actor), _flat(agent.flight_actor))
+    assert torch.equal(_flat(resumed.agent.actor), _flat(agent.actor))
+
+
+def test_without_a_flight_average_the_trained_actor_flies(small_config):
+    learner = Learner.from_env(ToyCorridor(), small_config)
+    assert small_config.sac.flight_ema is None and learner.agent.flight_actor is learner.agent.actor
+    assert "flight_actor" not in learner.agent.state_dict()
+    for bad in (0.0, -0.1, 1.5, True, "0.01"):
+        with pytest.raises(ConfigError, match="flight_ema"):
+            small_config.with_overrides({"sac": {"flight_ema": bad}})
+    with pytest.raises(ConfigError, match="flight_ema"):
+        small_config.with_overrides({"algo": "td3", "sac": {"flight_ema": 0.01}})

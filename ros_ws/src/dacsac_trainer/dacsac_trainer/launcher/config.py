@@ -68,10 +68,11 @@ class ProcessSpec:
     remaps: dict[str, str] = field(default_factory=dict)
     role: str = "node"  # "trainer" is the one whose exit ends the run
     stop_grace_s: float = 5.0
+    wrapper: list[str] = field(default_factory=list)  # runs the node, e.g. ip netns exec <host> (hosts.py)
 
     def argv(self, executable_path: Path | None = None) -> list[str]:
         exe = executable_path or find_executable(self.package, self.executable)
-        cmd = [str(exe), "--ros-args"]
+        cmd = [*self.wrapper, str(exe), "--ros-args"]
         if self.namespace:
             cmd += ["-r", f"__ns:=/{self.namespace.strip('/')}"]
         if self.node_name:
