@@ -261,6 +261,10 @@ def test_shipped_stack_yamls_and_launch_files(repo_root: Path, tmp_path: Path) -
     cfg = repo_root / "ros_ws/src/dacsac_trainer/config/make_train.yaml"
     opts = config.options_from_args(parser.parse_args(["--config", str(cfg)]))
     assert opts.world == "env1" and opts.num_sims == 1 and opts.eval_rounds >= 50
+    assert opts.action_mode == "discrete"  # the design card's commands, chosen by docs/ros.md's tables
+    argv = ["--config", str(cfg), "--action-mode", "continuous"]
+    override = config.options_from_args(parser.parse_args(argv))
+    assert override.action_mode == "continuous"
     assert str(opts.out_dir) == "runs/make-train"  # where `make eval` looks for checkpoint.pt
     assert [s.name for s in config.build_specs(opts)] == ["sim0", "policy0", "trainer"]
     for name in ("train.launch.py", "fly.launch.py"):

@@ -15,6 +15,9 @@
     out_dir: runs/make-train
     seed: 0
     train_config: make_train_learner.yaml   # learner YAML (TrainConfig), relative to this file
+    action_mode: discrete     # the paper's forward / left / right (SAC-Discrete); it matched continuous
+                              # commands over five seeds each (docs/ros.md, discrete actions);
+                              # --action-mode continuous trains a continuous actor
     eval_rounds: 100          # deterministic Env1 evaluation of best.pt and the final checkpoint (in-process)
     eval_world: env1
 

@@ -19,7 +19,7 @@
 extends: default.yaml
 env:
   v_min: 0.75
-  discrete_actions: [[1.0, 0.0], [1.0, 1.0471975511965976], [1.0, -1.0471975511965976]]
+  discrete_actions: [[1.0, 0.0], [1.0, 0.6], [1.0, -0.6]]
 sac:
   n_step: 3
   discrete_target_entropy_ratio: 0.1
@@ -31,10 +31,12 @@ eval:
   stop_after_passes: 1
 #
 # Discrete and classified modes only (`--action-mode discrete`; continuous ignores both keys):
-# env.discrete_actions: forward, left and right all at 1.0 m/s, the turns at 60 deg/s. The default
-# table's forward is v_max (2 m/s) and its turns the mid speed, and SAC-Discrete then flew Env1 by
-# zig-zagging left and right (forward was greedy in 0.3 % of steps: docs/learner.md). sac.
-# discrete_target_entropy_ratio 0.1 (0.11 nats): at the default 0.5 (0.55 nats) 16-24 % of every
-# training flight's steps are a non-greedy action. One seed per arm, 220-300 episodes each, the arms'
-# best.pt on 100 fresh Env1 rounds: this table and ratio 0.95; the default table and ratio 0.82; the
-# same speed 1.375 m/s for all three 0.88-0.92 (docs/results/issue21_discrete_arms.json).
+# env.discrete_actions: forward, left and right all at 1.0 m/s, the turns at 0.6 rad/s (34 deg/s, 8.6
+# degrees per 0.25 s step). The default table's forward is v_max (2 m/s) and its turns the mid speed,
+# and SAC-Discrete then flew Env1 by zig-zagging left and right (forward was greedy in 0.3 % of steps:
+# docs/learner.md). With every entry at 1.0 m/s and the turns at the full 60 deg/s the evaluations
+# plateaued at 0.82-0.96 and 1 of 5 seeds passed over ROS: a 15-degree heading step is too coarse for
+# Env1's 1 m gaps. At 0.6 rad/s all five seeds passed over ROS (docs/ros.md, discrete actions;
+# docs/learner.md, an averaged flight actor and a gentler turn). sac.discrete_target_entropy_ratio 0.1
+# (0.11 nats): at the default 0.5 (0.55 nats) 16-24 % of every training flight's steps are a
+# non-greedy action (docs/results/issue21_discrete_arms.json).

@@ -266,13 +266,14 @@ def test_config_extends_another_file(tmp_path):
         TrainConfig.from_yaml(loop)
     shipped = TrainConfig.from_yaml(DEFAULT_CONFIG_PATH.parent / "make_train_learner.yaml")
     # make train's learner: default.yaml with 3-step targets, its evaluation schedule, and for discrete
-    # and classified actors the one-speed table and a 0.1 log 3 target entropy (docs/learner.md)
+    # and classified actors the one-speed table with 0.6 rad/s turns and a 0.1 log 3 target entropy
+    # (docs/learner.md)
     assert shipped.eval.stop_after_passes == 1
     assert shipped.sac == dataclasses.replace(load_config().sac, n_step=3, discrete_target_entropy_ratio=0.1)
     assert shipped.network == load_config().network and shipped.buffer == load_config().buffer
     assert shipped.env["v_min"] == 0.75  # a 400-step flight at the slowest command covers the corridor
     table = EnvConfig(**{**shipped.env, "action_mode": "discrete"}).discrete_table()
-    assert table == ((1.0, 0.0), (1.0, math.pi / 3), (1.0, -math.pi / 3))
+    assert table == ((1.0, 0.0), (1.0, 0.6), (1.0, -0.6))
     capped = TrainConfig.from_yaml(DEFAULT_CONFIG_PATH.parent / "make_train_alpha_cap.yaml")
     # the measured ceiling arm: make train's learner and only the ceiling more (docs/learner.md)
     assert capped.sac == dataclasses.replace(shipped.sac, max_alpha=0.1)
