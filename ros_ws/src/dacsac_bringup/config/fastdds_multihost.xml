@@ -7,9 +7,10 @@
   the farm, between two processes of one host too, is a UDP datagram, and no participant needs room in
   /dev/shm (64 MB in a default Docker container). The price is a copy through the loopback where a
   simulator and its policy node share a host. tests/test_multihost.py runs the farm with this profile
-  between network namespaces and checks the bytes on their wires. The socket buffers are raised to 4 MiB so that a burst of full-size depth
-  images (614 KB each at 640 x 480 16UC1, sent as 64 KB UDP fragments) is not dropped by a small
-  default receive buffer; Linux grants at most net.core.rmem_max / wmem_max, so raise those on the
+  between network namespaces and checks the bytes on their wires.
+
+  The socket buffers are raised to 4 MiB so that a burst of full-size depth images (614 KB each at
+  640 x 480 16UC1, sent as 64 KB UDP fragments) is not dropped by a small default receive buffer; Linux grants at most net.core.rmem_max / wmem_max, so raise those on the
   hosts too (sysctl -w net.core.rmem_max=4194304 net.core.wmem_max=4194304).
 
   Use it on every host of the farm, with the same ROS_DOMAIN_ID and SUBNET discovery:

@@ -26,47 +26,30 @@ from dacsac_ros.domains import announce_domain
 from dacsac_trainer.bench_ros import add_loop_arguments, loop_rate, run_ros, stack_yaml, write_learner_yaml
 from dacsac_trainer.json_out import emit_json
 from dacsac_trainer.launcher.config import StackOptions, build_specs
-from dacsac_trainer.launcher.hosts import HostsUnavailableError, VirtualHosts
+from dacsac_trainer.launcher.hosts import VirtualHosts
 from dacsac_trainer.launcher.supervise import run_stack
 
-PROFILE = Path(__file__).resolve().parents[2] / "dacsac_bringup" / "config" / "fastdds_multihost.xml"
-
-
-def find_profile() -> Path:
-    """fastdds_multihost.xml from the source tree or the colcon install of dacsac_bringup."""
-    if PROFILE.is_file():
-        return PROFILE
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        installed = Path(get_package_share_directory("dacsac_bringup")) / "config" / "fastdds_multihost.xml"
-    except Exception as exc:  # no install either
-        raise FileNotFoundError(f"fastdds_multihost.xml not found ({PROFILE}): {exc}") from exc
-    return installed
+REPO_ROOT = Path(__file__).resolve().parents[4]
+PROFILE = REPO_ROOT / "ros_ws" / "src" / "dacsac_bringup" / "config" / "fastdds_multihost.xml"
 
 
 def run_farm(learner: Path, world: str, episodes: int, seed: int, max_steps: int, image: int,
-             num_sims: int, out: Path, domain_id: int, tag: int | None = None) -> dict[str, Any]:
+             num_sims: int, out: Path, domain_id: int) -> dict[str, Any]:
     """One run with ``num_sims`` simulator hosts and a trainer host."""
+    if not PROFILE.is_file():
+        raise FileNotFoundError(f"the farm's Fast DDS profile {PROFILE} is missing")
     names = ["trainer", *(f"sim{k}" for k in range(num_sims))]
     opts = StackOptions(config_path=stack_yaml(out, world, episodes, num_sims, max_steps, image),
                         world=world, episodes=episodes, num_sims=num_sims, out_dir=out, seed=seed,
                         train_config=str(learner), eval_rounds=0, report=False, progress=False,
-                        domain_id=domain_id, discovery="SUBNET")
-    saved = os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE")
-    os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(find_profile())
-    try:
-        with VirtualHosts(names, tag=tag) as hosts:
-            specs = build_specs(opts)
-            for spec in specs:  # simulator K and its policy node (ROS namespace simK) on host simK
-                spec.wrapper = hosts.wrap(spec.namespace or "trainer", [])
-            result = run_stack(opts, specs, announce=lambda d: announce_domain("bench multihost", d))
-            received, sent = hosts.traffic("trainer")
-    finally:
-        if saved is None:
-            os.environ.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
-        else:
-            os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = saved
+                        domain_id=domain_id, discovery="SUBNET",
+                        child_env={"FASTRTPS_DEFAULT_PROFILES_FILE": str(PROFILE)})
+    with VirtualHosts(names) as hosts:
+        specs = build_specs(opts)
+        for spec in specs:  # simulator K and its policy node (ROS namespace simK) on host simK
+            spec.wrapper = hosts.wrap(spec.namespace or "trainer", [])
+        result = run_stack(opts, specs, announce=lambda d: announce_domain("bench multihost", d))
+        received, sent = hosts.traffic("trainer")
     return {**loop_rate(out, episodes, result), "num_sims": num_sims, "hosts": len(names),
             "trainer_wire_bytes": {"received": received, "sent": sent}}
 
@@ -129,7 +112,7 @@ def main(args: argparse.Namespace) -> int:
     try:
         result = run(args.sims, args.world, args.episodes, args.max_steps, args.image, args.seed, args.config,
                      args.learn, args.out, args.domain_id, args.local, max(1, args.repeat))
-    except (RuntimeError, FileNotFoundError, ValueError, HostsUnavailableError) as exc:
+    except (RuntimeError, FileNotFoundError, ValueError) as exc:  # HostsUnavailableError is a RuntimeError
         print(f"bench multihost: {exc}")
         return 1
     emit_json(result, args.json)

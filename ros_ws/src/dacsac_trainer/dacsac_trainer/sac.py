@@ -163,8 +163,7 @@ class SAC(Agent):
             self.target_entropy = cfg.sac.discrete_target_entropy_ratio * math.log(actor_cfg.n_actions)
         else:
             self.target_entropy = -float(actor_cfg.action_dim)
-        self.flight_ema = cfg.sac.flight_ema
-        if self.flight_ema is not None:
+        if cfg.sac.flight_ema is not None:
             self.flight_actor = copy.deepcopy(self.actor)  # its own encoder, even when the actor shares
             for p in self.flight_actor.parameters():
                 p.requires_grad_(False)
@@ -268,8 +267,8 @@ class SAC(Agent):
         if self.cfg.sac.max_alpha is not None:
             with torch.no_grad():
                 self.log_alpha.clamp_(max=math.log(float(self.cfg.sac.max_alpha)))
-        if self.flight_ema is not None:
-            soft_update(self.flight_actor, self.actor, float(self.flight_ema))
+        if self.flight_actor is not self.actor:
+            soft_update(self.flight_actor, self.actor, float(self.cfg.sac.flight_ema))
         return {
             "actor_loss": float(actor_loss.detach()),
             "entropy": float(-logp.detach().mean()),

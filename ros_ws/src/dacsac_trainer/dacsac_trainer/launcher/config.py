@@ -109,6 +109,7 @@ class StackOptions:
     max_wall_s: float = 0.0  # 0 = no limit (a hard stop of the whole stack)
     time_budget_s: float = 0.0  # trainer_node time_budget_s: no episode starts after it (0 = none)
     echo: bool = False
+    child_env: dict[str, str] = field(default_factory=dict)  # added to every child's environment
     progress: bool = True
     report: bool = True
     sim_parameters: dict[str, Any] = field(default_factory=dict)

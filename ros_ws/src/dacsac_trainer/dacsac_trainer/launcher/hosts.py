@@ -76,12 +76,11 @@ class VirtualHosts:
 
     def traffic(self, name: str) -> tuple[int, int]:
         """(received, sent) bytes of host ``name``'s wire so far, from the kernel's counters."""
-        counts = []
-        for what in ("rx_bytes", "tx_bytes"):
-            done = subprocess.run(self.wrap(name, ["cat", f"/sys/class/net/eth0/statistics/{what}"]),
-                                  capture_output=True, text=True, timeout=30, check=True)
-            counts.append(int(done.stdout.strip()))
-        return counts[0], counts[1]
+        stats = "/sys/class/net/eth0/statistics"
+        done = subprocess.run(self.wrap(name, ["cat", f"{stats}/rx_bytes", f"{stats}/tx_bytes"]),
+                              capture_output=True, text=True, timeout=30, check=True)
+        received, sent = (int(v) for v in done.stdout.split())
+        return received, sent
 
     def __enter__(self) -> VirtualHosts:
         if not can_make_hosts():

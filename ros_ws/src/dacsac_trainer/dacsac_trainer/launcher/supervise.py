@@ -214,7 +214,8 @@ def run_stack(opts: StackOptions, specs: list[ProcessSpec] | None = None,
              "shared": domain.shared}) + "\n")
         if announce is not None:
             announce(domain)
-        result = _run_children(opts, specs, out, child_environment(opts.discovery, domain=domain))
+        env = child_environment(opts.discovery, base={**os.environ, **opts.child_env}, domain=domain)
+        result = _run_children(opts, specs, out, env)
     result.domain = domain
     return result
 
